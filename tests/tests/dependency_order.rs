@@ -2,7 +2,9 @@
 //! mesh-io → fem-operators → spectral → fmap → learning → vector-flow → shape-diff → reconstruct.
 //!
 //! `cli` may use every library crate; `test-support` is a dev-dependency only and depends only
-//! on mesh-io. Any other crate under `crates/` must be added to [`ORDER`] first: a new edge in
+//! on mesh-io; `viz` (renderings and plots) depends only on mesh-io and is used only by the tools
+//! on top (cli, xtask, tests, benches), never by a library crate of the list. Any other crate
+//! under `crates/` must be added to [`ORDER`] first: a new edge in
 //! the graph is a design decision, not an accident.
 
 use std::path::{Path, PathBuf};
@@ -20,6 +22,7 @@ const ORDER: [&str; 8] = [
 ];
 const CLI: &str = "opsurf-cli";
 const TEST_SUPPORT: &str = "opsurf-test-support";
+const VIZ: &str = "opsurf-viz";
 
 /// The internal dependencies of one manifest: `(table, dependency package name)`.
 fn internal_deps(manifest: &toml::Table) -> Vec<(String, String)> {
@@ -55,7 +58,7 @@ fn violations(manifest: &toml::Table) -> Vec<String> {
         return vec!["manifest without [package] name".to_owned()];
     };
     let position = ORDER.iter().position(|&c| c == name);
-    if position.is_none() && name != CLI && name != TEST_SUPPORT {
+    if position.is_none() && name != CLI && name != TEST_SUPPORT && name != VIZ {
         return vec![format!("{name} is not in the dependency order list; add it there first")];
     }
     let mut errors = Vec::new();
@@ -66,9 +69,15 @@ fn violations(manifest: &toml::Table) -> Vec<String> {
             }
             continue;
         }
-        if name == TEST_SUPPORT {
+        if name == TEST_SUPPORT || name == VIZ {
             if dep != "opsurf-mesh-io" {
                 errors.push(format!("{name} depends on {dep}; it may depend only on opsurf-mesh-io"));
+            }
+            continue;
+        }
+        if dep == VIZ {
+            if name != CLI {
+                errors.push(format!("{name} depends on {dep}; only the tools on top may use it"));
             }
             continue;
         }
@@ -140,6 +149,12 @@ fn the_checker_catches_each_kind_of_violation() {
     let ts_up =
         parse("[package]\nname = \"opsurf-test-support\"\n[dependencies]\nopsurf-spectral = \"0.1\"\n");
     assert!(violations(&ts_up)[0].contains("only on opsurf-mesh-io"));
+    // viz beyond mesh-io, or used by a library crate.
+    let viz_up = parse("[package]\nname = \"opsurf-viz\"\n[dependencies]\nopsurf-fmap = \"0.1\"\n");
+    assert!(violations(&viz_up)[0].contains("only on opsurf-mesh-io"));
+    let viz_used =
+        parse("[package]\nname = \"opsurf-fmap\"\n[dev-dependencies]\nopsurf-viz = \"0.1\"\n");
+    assert!(violations(&viz_used)[0].contains("only the tools on top"));
     // An unlisted crate.
     let unlisted = parse("[package]\nname = \"opsurf-newthing\"\n");
     assert!(violations(&unlisted)[0].contains("not in the dependency order list"));

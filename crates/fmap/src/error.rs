@@ -144,4 +144,48 @@ pub enum Error {
     /// Drop constant-zero descriptor columns before fitting.
     #[error("descriptor: {0}")]
     Descriptor(#[from] opsurf_spectral::Error),
+    /// A vertex index in a ground truth, symmetry map, or distance query is not a vertex of
+    /// the shape it refers to.
+    ///
+    /// Check the index base (0-based in memory; `.vts`/`.sym` files are read as 1-based) and
+    /// which shape each list indexes (shape 2 is the domain of `T_21`).
+    #[error("{what}: row {row} holds vertex {vertex}, but the shape has {n} vertices")]
+    VertexOutOfRange {
+        /// Which list.
+        what: &'static str,
+        /// The 0-based row.
+        row: usize,
+        /// The offending index.
+        vertex: u32,
+        /// Vertices of the shape.
+        n: usize,
+    },
+    /// Two lists that must correspond row by row have different lengths.
+    ///
+    /// Happens for `.vts` files of different collections, a symmetry or dense map file of
+    /// another mesh, or vertex areas of the wrong shape; pair files of the same collection.
+    #[error("{what}: {left} against {right}")]
+    CorrespondenceLength {
+        /// Which lists.
+        what: &'static str,
+        /// Length of the first.
+        left: usize,
+        /// Length of the second.
+        right: usize,
+    },
+    /// Geodesic distances could not be computed (non-manifold edge, no face of positive area,
+    /// invalid heat-method options, failed factorisation).
+    ///
+    /// Clean the mesh (remove degenerate faces, split non-manifold edges) or use the other
+    /// method ([`crate::eval::SurfaceDistances::heat`] accepts non-manifold meshes).
+    #[error("geodesic distances: {0}")]
+    Geodesic(opsurf_spectral::Error),
+    /// A ground-truth file could not be read or parsed (the message names the file and line).
+    ///
+    /// Check the path and the format (one index per line; see the data README).
+    #[error("ground truth file: {message}")]
+    GroundTruthFile {
+        /// The reader's message (file, line, problem).
+        message: String,
+    },
 }

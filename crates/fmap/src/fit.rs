@@ -1,5 +1,9 @@
-//! Estimation of `C_12` from descriptors: descriptor preservation plus Laplacian
-//! commutativity, solved exactly by the per-row closed form (spec §2.4, §2.5).
+//! Estimation of `C_12` from descriptors (spec §2.4, §2.5): descriptor preservation,
+//! Laplacian commutativity (squared-difference or resolvent mask), descriptor commutativity
+//! (Nogneng & Ovsjanikov 2017) and the orientation term (Ren et al. 2018). Every term is
+//! quadratic in C, so the minimiser is computed exactly: by the per-row closed form when only
+//! the first two terms are on, otherwise by one SPD system (dense Cholesky) or preconditioned
+//! conjugate gradients (see "General quadratic" below).
 //!
 //! With descriptors `F1` (n1 × p) and `F2` (n2 × p), each column divided by its A-norm
 //! `√(fᵀ A f)`, and their coefficients `P1 = Φ1ᵀ A1 F1` (k1 × p), `P2 = Φ2ᵀ A2 F2` (k2 × p),
@@ -20,17 +24,103 @@
 //! ```
 //!
 //! k2 independent (k1 − 1) × (k1 − 1) Cholesky solves, run in parallel.
+//!
+//! # General quadratic
+//!
+//! With the operator terms, for operator pairs `(Y_p, X_p)` (k1 × k1, k2 × k2) of weight `w_p`
+//!
+//! ```text
+//! E(C) += ½ Σ_p w_p ‖C Y_p − X_p C‖²_F,
+//! ```
+//!
+//! with `(Y_p, X_p) = (D1_p, D2_p)` (multiplication operators, weight `w_dc`) and
+//! `(O1_p, ±O2_p)` (orientation operators, weight `w_o`; + preserving, − reversing), see
+//! [`crate::operators`]. The Hessian acts on C as
+//!
+//! ```text
+//! H(C) = w_d C P1 P1ᵀ + w_l M ⊙ C + ε C + C S_Y + S_X C − Σ_p w_p (X_pᵀ C Y_p + X_p C Y_pᵀ),
+//! S_Y = Σ_p w_p Y_p Y_pᵀ,  S_X = Σ_p w_p X_pᵀ X_p,
+//! ```
+//!
+//! and the free entries (columns 2..k1) solve `H_ff x = w_d [P2 P1ᵀ]_f − [H(C_0)]_f`, C_0 the
+//! fixed first column. In vec form (column-major) the operator part is
+//! `Σ_p w_p (Y_pᵀ ⊗ I − I ⊗ X_p)ᵀ (Y_pᵀ ⊗ I − I ⊗ X_p)`, whose cross terms `Σ_p w_p Y_p ⊗ X_p`
+//! are one GEMM of the stacked operators (k1² × p by p × k2²).
+//!
+//! * [`FitSolver::Dense`] assembles this k2(k1 − 1) square matrix and factors it (Cholesky);
+//!   chosen by [`FitSolver::Auto`] when `k1 k2 ≤ dense_limit` (default 3600, k = 60).
+//! * [`FitSolver::Cg`] applies `H` matrix-free (`O(p k³)` per product) inside conjugate
+//!   gradients preconditioned by the row blocks of `H` (everything but the couplings between
+//!   rows of C: `w_d P1P1ᵀ + S_Y + diag_j(w_l M_ij + ε + (S_X)_ii − 2 Σ_p w_p (Y_p)_jj (X_p)_ii)`,
+//!   one Cholesky per row), started from the closed-form solution. It stops when
+//!   `‖b − H x‖ ≤ cg_tolerance · ‖b‖` (default `1e-10`) or after `cg_max_iterations`
+//!   (default 1000; the info then says it did not converge).
 
 use faer::linalg::matmul::matmul;
 use faer::linalg::solvers::Solve;
 use faer::{Accum, Mat, MatRef, Par, Side, get_global_parallelism};
+use opsurf_mesh_io::TriMesh;
 use rayon::prelude::*;
 
+use crate::operators::{multiplication_operators, orientation_operators};
 use crate::types::{check_finite, mismatch};
 use crate::{Error, FunctionalMap, Result, ShapeBasis};
 
-/// Weights and sizes of [`fit`]. The defaults are pyFM's `fit` weights for these two terms,
-/// with pyFM's mask normalisation (M divided by its sum).
+/// The Laplacian-commutativity mask `M` (k2 × k1), always divided by its sum.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[non_exhaustive]
+pub enum LaplacianMask {
+    /// `M_ij = (λ2_i − λ1_j)²` (Ovsjanikov et al. 2012; pyFM's `LB_commutation`).
+    #[default]
+    SquaredDifference,
+    /// The resolvent mask of Ren et al. 2019 (spec §2.4): with both spectra divided by the
+    /// same factor `max(max λ1, max λ2)` and `μ = λ^γ`,
+    /// `M_ij = (μ2_i/(1+μ2_i²) − μ1_j/(1+μ1_j²))² + (1/(1+μ2_i²) − 1/(1+μ1_j²))²`.
+    /// Bounded in k, unlike the squared difference. `gamma` in (0, 1], 0.5 in the paper.
+    Resolvent {
+        /// The exponent γ.
+        gamma: f64,
+    },
+}
+
+/// Which orientation the orientation term favours.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Orientation {
+    /// `‖C O1 − O2 C‖²`: direct (orientation-preserving) maps.
+    #[default]
+    Preserving,
+    /// `‖C O1 + O2 C‖²`: mirror (orientation-reversing) maps, e.g. for symmetry detection.
+    Reversing,
+}
+
+/// How [`fit`] solves the quadratic problem.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum FitSolver {
+    /// The per-row closed form when only descriptor and Laplacian terms are on; otherwise
+    /// [`FitSolver::Dense`] when `k1 k2 ≤ dense_limit`, else [`FitSolver::Cg`].
+    #[default]
+    Auto,
+    /// The per-row closed form (an error if an operator term is on).
+    ClosedForm,
+    /// Assemble the k2(k1 − 1) square normal equations and factor them (Cholesky).
+    Dense,
+    /// Matrix-free preconditioned conjugate gradients (module docs).
+    Cg,
+}
+
+/// One conjugate-gradient iteration of [`fit`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CgIteration {
+    /// `‖b − H x‖ / ‖b‖` after the iteration.
+    pub relative_residual: f64,
+    /// The total energy `E(C)` (with all weighted terms) after the iteration.
+    pub energy: f64,
+}
+
+/// Weights and sizes of [`fit`]. The defaults are pyFM's `fit` weights for the descriptor and
+/// Laplacian terms, with pyFM's mask normalisation (M divided by its sum); the operator terms
+/// are off by default (pyFM uses `w_dcomm = 1`; see [`FitConfig::pyfm`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FitConfig {
     /// Basis functions of shape 1 (columns of `C_12`); default 50.
@@ -50,6 +140,42 @@ pub struct FitConfig {
     pub ridge: f64,
     /// Divide each descriptor column by its A-norm before projecting (default `true`, as pyFM).
     pub normalize_descriptors: bool,
+    /// `w_dc`, the descriptor-commutativity weight (default 0; pyFM's `w_dcomm = 1`). Must be
+    /// finite and non-negative.
+    pub descriptor_commutativity_weight: f64,
+    /// `w_o`, the orientation weight (default 0, off). Needs the meshes ([`fit_with_meshes`]).
+    /// Must be finite and non-negative.
+    pub orientation_weight: f64,
+    /// Which maps the orientation term favours (default preserving).
+    pub orientation: Orientation,
+    /// The Laplacian mask (default squared difference).
+    pub laplacian_mask: LaplacianMask,
+    /// Use every `operator_stride`-th descriptor for the operator terms (default 1: all;
+    /// pyFM's `subsample_step`). Must be ≥ 1.
+    pub operator_stride: usize,
+    /// The solver (default [`FitSolver::Auto`]).
+    pub solver: FitSolver,
+    /// Largest `k1 k2` for which [`FitSolver::Auto`] assembles the dense system (default 3600).
+    pub dense_limit: usize,
+    /// Relative residual at which CG stops (default `1e-10`). Must be in (0, 1).
+    pub cg_tolerance: f64,
+    /// CG iteration cap (default 1000).
+    pub cg_max_iterations: usize,
+}
+
+impl FitConfig {
+    /// pyFM 1.3's term weights without its internal weight normalisation: `w_d = 0.1`,
+    /// `w_l = 1e-3`, `w_dc = 1`, resolvent mask with γ = 0.5 (its default), orientation off.
+    #[must_use]
+    pub fn pyfm(k1: usize, k2: usize) -> Self {
+        Self {
+            k1,
+            k2,
+            descriptor_commutativity_weight: 1.0,
+            laplacian_mask: LaplacianMask::Resolvent { gamma: 0.5 },
+            ..Self::default()
+        }
+    }
 }
 
 impl Default for FitConfig {
@@ -61,6 +187,15 @@ impl Default for FitConfig {
             laplacian_weight: 1e-3,
             ridge: 1e-10,
             normalize_descriptors: true,
+            descriptor_commutativity_weight: 0.0,
+            orientation_weight: 0.0,
+            orientation: Orientation::Preserving,
+            laplacian_mask: LaplacianMask::SquaredDifference,
+            operator_stride: 1,
+            solver: FitSolver::Auto,
+            dense_limit: 3600,
+            cg_tolerance: 1e-10,
+            cg_max_iterations: 1000,
         }
     }
 }
@@ -84,11 +219,23 @@ pub struct FitInfo {
     pub constant_mode_deviation: f64,
     /// The number of descriptors p.
     pub n_descriptors: usize,
+    /// `½ w_dc Σ_p ‖C D1_p − D2_p C‖²_F` at the solution (0 when off).
+    pub descriptor_commutativity_energy: f64,
+    /// `½ w_o Σ_p ‖C O1_p ∓ O2_p C‖²_F` at the solution (0 when off).
+    pub orientation_energy: f64,
+    /// The solver actually used ([`FitSolver::ClosedForm`], `Dense` or `Cg`).
+    pub solver: FitSolver,
+    /// CG only: one entry per iteration (empty for the direct solvers).
+    pub cg_iterations: Vec<CgIteration>,
+    /// CG only: whether the residual reached `cg_tolerance` (true for the direct solvers).
+    pub converged: bool,
 }
 
-/// The functional map `C_12` (k2 × k1, shape 1 → shape 2 for functions) that minimises
-/// descriptor preservation plus Laplacian commutativity (module docs), exactly, with the first
-/// column fixed to `s √(area2/area1) e_1`.
+/// The functional map `C_12` (k2 × k1, shape 1 → shape 2 for functions) that minimises the
+/// quadratic energy of the module docs exactly, with the first column fixed to
+/// `s √(area2/area1) e_1`: descriptor preservation, Laplacian commutativity and (when their
+/// weights are positive) descriptor commutativity. For the orientation term, which needs the
+/// meshes, use [`fit_with_meshes`].
 ///
 /// `F1` (n1 × p) and `F2` (n2 × p) hold corresponding descriptors (column c of `F1` on
 /// shape 1 corresponds to column c of `F2` on shape 2), e.g. WKS from
@@ -97,8 +244,10 @@ pub struct FitInfo {
 /// # Errors
 /// [`Error::ShapeMismatch`] for descriptors of the wrong shape, [`Error::BasisTooSmall`] for
 /// `k1`/`k2` above the bases' sizes, [`Error::InvalidParameter`] for a negative or non-finite
-/// weight, [`Error::NonFinite`] in the descriptors, [`Error::Descriptor`] for a descriptor column
-/// of zero A-norm, [`Error::NotPositiveDefinite`] when a row system is singular (ridge 0).
+/// weight or an option out of range (and for `orientation_weight > 0`, which needs
+/// [`fit_with_meshes`]), [`Error::NonFinite`] in the descriptors, [`Error::Descriptor`] for a
+/// descriptor column of zero A-norm, [`Error::NotPositiveDefinite`] when a system is singular
+/// (ridge 0).
 pub fn fit(
     basis1: &ShapeBasis<'_>,
     basis2: &ShapeBasis<'_>,
@@ -106,18 +255,240 @@ pub fn fit(
     F2: MatRef<'_, f64>,
     config: &FitConfig,
 ) -> Result<(FunctionalMap, FitInfo)> {
-    let (k1, k2) = (config.k1, config.k2);
-    let Phi1 = basis1.leading(k1, 1)?;
-    let Phi2 = basis2.leading(k2, 2)?;
+    fit_impl(basis1, basis2, None, F1, F2, config)
+}
+
+/// As [`fit`], with the meshes of both shapes so that the orientation term (Ren et al. 2018)
+/// can be used: `mesh1` must be the mesh of `basis1`, `mesh2` that of `basis2`.
+///
+/// # Errors
+/// As [`fit`]; [`Error::ShapeMismatch`] when a mesh does not have its basis's vertices.
+pub fn fit_with_meshes(
+    basis1: &ShapeBasis<'_>,
+    basis2: &ShapeBasis<'_>,
+    mesh1: &TriMesh,
+    mesh2: &TriMesh,
+    F1: MatRef<'_, f64>,
+    F2: MatRef<'_, f64>,
+    config: &FitConfig,
+) -> Result<(FunctionalMap, FitInfo)> {
+    fit_impl(basis1, basis2, Some((mesh1, mesh2)), F1, F2, config)
+}
+
+fn validate(config: &FitConfig, has_meshes: bool) -> Result<()> {
     for (name, value) in [
         ("descriptor_weight", config.descriptor_weight),
         ("laplacian_weight", config.laplacian_weight),
         ("ridge", config.ridge),
+        ("descriptor_commutativity_weight", config.descriptor_commutativity_weight),
+        ("orientation_weight", config.orientation_weight),
     ] {
         if !(value.is_finite() && value >= 0.0) {
             return Err(Error::InvalidParameter { name, value, expected: "a finite value ≥ 0" });
         }
     }
+    if config.orientation_weight > 0.0 && !has_meshes {
+        return Err(Error::InvalidParameter {
+            name: "orientation_weight",
+            value: config.orientation_weight,
+            expected: "0 in fit (the orientation term needs the meshes: use fit_with_meshes)",
+        });
+    }
+    if config.operator_stride == 0 {
+        return Err(Error::InvalidParameter { name: "operator_stride", value: 0.0, expected: "at least 1" });
+    }
+    if !(config.cg_tolerance > 0.0 && config.cg_tolerance < 1.0) {
+        return Err(Error::InvalidParameter {
+            name: "cg_tolerance",
+            value: config.cg_tolerance,
+            expected: "a value in (0, 1)",
+        });
+    }
+    if let LaplacianMask::Resolvent { gamma } = config.laplacian_mask {
+        if !(gamma > 0.0 && gamma <= 1.0) {
+            return Err(Error::InvalidParameter {
+                name: "resolvent gamma",
+                value: gamma,
+                expected: "a value in (0, 1]",
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Which energy term an operator pair belongs to.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum OpKind {
+    Commutativity,
+    Orientation,
+}
+
+/// The quadratic form of the energy (module docs), on full k2 × k1 matrices.
+struct Quadratic {
+    w_d: f64,
+    w_l: f64,
+    eps: f64,
+    /// `P1 P1ᵀ` (k1 × k1).
+    G1: Mat<f64>,
+    mask: Mat<f64>,
+    /// `(Y_p, X_p, w_p, kind)`: residual `C Y_p − X_p C`.
+    ops: Vec<(Mat<f64>, Mat<f64>, f64, OpKind)>,
+    /// `Σ w Y Yᵀ` (k1 × k1) and `Σ w Xᵀ X` (k2 × k2).
+    S_Y: Mat<f64>,
+    S_X: Mat<f64>,
+}
+
+impl Quadratic {
+    fn new(
+        w_d: f64,
+        w_l: f64,
+        eps: f64,
+        P1: MatRef<'_, f64>,
+        mask: Mat<f64>,
+        ops: Vec<(Mat<f64>, Mat<f64>, f64, OpKind)>,
+    ) -> Self {
+        let k1 = P1.nrows();
+        let k2 = mask.nrows();
+        let mut G1 = Mat::<f64>::zeros(k1, k1);
+        matmul(G1.as_mut(), Accum::Replace, P1, P1.transpose(), 1.0, Par::Seq);
+        let mut S_Y = Mat::<f64>::zeros(k1, k1);
+        let mut S_X = Mat::<f64>::zeros(k2, k2);
+        for (Y, X, w, _) in &ops {
+            matmul(S_Y.as_mut(), Accum::Add, Y.as_ref(), Y.transpose(), *w, Par::Seq);
+            matmul(S_X.as_mut(), Accum::Add, X.transpose(), X.as_ref(), *w, Par::Seq);
+        }
+        Self { w_d, w_l, eps, G1, mask, ops, S_Y, S_X }
+    }
+
+    /// `H(C)` (module docs) for a full k2 × k1 matrix.
+    fn apply(&self, C: MatRef<'_, f64>) -> Mat<f64> {
+        let (k2, k1) = C.shape();
+        let mut out = Mat::from_fn(k2, k1, |i, j| (self.w_l * self.mask[(i, j)] + self.eps) * C[(i, j)]);
+        matmul(out.as_mut(), Accum::Add, C, self.G1.as_ref(), self.w_d, Par::Seq);
+        matmul(out.as_mut(), Accum::Add, C, self.S_Y.as_ref(), 1.0, Par::Seq);
+        matmul(out.as_mut(), Accum::Add, self.S_X.as_ref(), C, 1.0, Par::Seq);
+        let mut T = Mat::<f64>::zeros(k2, k1);
+        for (Y, X, w, _) in &self.ops {
+            // X C Yᵀ + Xᵀ C Y.
+            matmul(T.as_mut(), Accum::Replace, C, Y.transpose(), 1.0, Par::Seq);
+            matmul(out.as_mut(), Accum::Add, X.as_ref(), T.as_ref(), -w, Par::Seq);
+            matmul(T.as_mut(), Accum::Replace, C, Y.as_ref(), 1.0, Par::Seq);
+            matmul(out.as_mut(), Accum::Add, X.transpose(), T.as_ref(), -w, Par::Seq);
+        }
+        out
+    }
+
+    /// `(½ Σ w‖CY − XC‖²)` split by kind: (commutativity, orientation).
+    fn operator_energies(&self, C: MatRef<'_, f64>) -> (f64, f64) {
+        let (k2, k1) = C.shape();
+        let mut R = Mat::<f64>::zeros(k2, k1);
+        let (mut dc, mut or) = (0.0, 0.0);
+        for (Y, X, w, kind) in &self.ops {
+            matmul(R.as_mut(), Accum::Replace, C, Y.as_ref(), 1.0, Par::Seq);
+            matmul(R.as_mut(), Accum::Add, X.as_ref(), C, -1.0, Par::Seq);
+            let e = 0.5 * w * R.squared_norm_l2();
+            match kind {
+                OpKind::Commutativity => dc += e,
+                OpKind::Orientation => or += e,
+            }
+        }
+        (dc, or)
+    }
+
+    /// The dense Hessian over the free entries (columns 1..k1), index `(j − 1) k2 + i`.
+    fn assemble_free(&self, k2: usize) -> Mat<f64> {
+        let k1 = self.G1.nrows();
+        let m = k1 - 1;
+        let n_free = m * k2;
+        let n_ops = self.ops.len();
+        // Xs: k2² × P, row i k2 + mm holds X_p[i, mm].
+        let Xs = Mat::from_fn(k2 * k2, n_ops, |r, p| self.ops[p].1[(r / k2, r % k2)]);
+        let blocks: Vec<Mat<f64>> = (1..k1)
+            .into_par_iter()
+            .map(|j| {
+                // Rows (j, i) for i < k2, all free columns (l, mm).
+                let mut rows = Mat::<f64>::zeros(k2, n_free);
+                if n_ops > 0 {
+                    // K1[l, (i, mm)] = Σ_p w Y_p[j, l] X_p[i, mm]; K2[l, (mm, i)] = Σ_p w Y_p[l, j] X_p[mm, i].
+                    let Yj = Mat::from_fn(k1, n_ops, |l, p| self.ops[p].2 * self.ops[p].0[(j, l)]);
+                    let Yjt = Mat::from_fn(k1, n_ops, |l, p| self.ops[p].2 * self.ops[p].0[(l, j)]);
+                    let mut K1 = Mat::<f64>::zeros(k1, k2 * k2);
+                    let mut K2 = Mat::<f64>::zeros(k1, k2 * k2);
+                    matmul(K1.as_mut(), Accum::Replace, Yj.as_ref(), Xs.transpose(), 1.0, Par::Seq);
+                    matmul(K2.as_mut(), Accum::Replace, Yjt.as_ref(), Xs.transpose(), 1.0, Par::Seq);
+                    for l in 1..k1 {
+                        for mm in 0..k2 {
+                            let c = (l - 1) * k2 + mm;
+                            for i in 0..k2 {
+                                rows[(i, c)] -= K1[(l, i * k2 + mm)] + K2[(l, mm * k2 + i)];
+                            }
+                        }
+                    }
+                }
+                for l in 1..k1 {
+                    let g = self.w_d * self.G1[(j, l)] + self.S_Y[(j, l)];
+                    for i in 0..k2 {
+                        rows[(i, (l - 1) * k2 + i)] += g;
+                    }
+                }
+                for i in 0..k2 {
+                    for mm in 0..k2 {
+                        rows[(i, (j - 1) * k2 + mm)] += self.S_X[(i, mm)];
+                    }
+                    rows[(i, (j - 1) * k2 + i)] += self.w_l * self.mask[(i, j)] + self.eps;
+                }
+                rows
+            })
+            .collect();
+        let mut H = Mat::<f64>::zeros(n_free, n_free);
+        for (jj, rows) in blocks.iter().enumerate() {
+            H.as_mut().subrows_mut(jj * k2, k2).copy_from(rows.as_ref());
+        }
+        H
+    }
+
+    /// The exact diagonal blocks of H for each row i of C (free columns only), factored.
+    fn row_blocks(&self, k2: usize) -> Result<Vec<faer::linalg::solvers::Llt<f64>>> {
+        let k1 = self.G1.nrows();
+        let m = k1 - 1;
+        (0..k2)
+            .into_par_iter()
+            .map(|i| {
+                let mut P =
+                    Mat::from_fn(m, m, |a, b| self.w_d * self.G1[(a + 1, b + 1)] + self.S_Y[(a + 1, b + 1)]);
+                for a in 0..m {
+                    P[(a, a)] += self.w_l * self.mask[(i, a + 1)] + self.eps + self.S_X[(i, i)];
+                }
+                for (Y, X, w, _) in &self.ops {
+                    let c = w * X[(i, i)];
+                    if c != 0.0 {
+                        for b in 0..m {
+                            for a in 0..m {
+                                P[(a, b)] -= c * (Y[(a + 1, b + 1)] + Y[(b + 1, a + 1)]);
+                            }
+                        }
+                    }
+                }
+                P.llt(Side::Lower)
+                    .map_err(|_| Error::NotPositiveDefinite { what: "CG preconditioner block", row: i })
+            })
+            .collect()
+    }
+}
+
+#[allow(clippy::too_many_lines)]
+fn fit_impl(
+    basis1: &ShapeBasis<'_>,
+    basis2: &ShapeBasis<'_>,
+    meshes: Option<(&TriMesh, &TriMesh)>,
+    F1: MatRef<'_, f64>,
+    F2: MatRef<'_, f64>,
+    config: &FitConfig,
+) -> Result<(FunctionalMap, FitInfo)> {
+    let (k1, k2) = (config.k1, config.k2);
+    let Phi1 = basis1.leading(k1, 1)?;
+    let Phi2 = basis2.leading(k2, 2)?;
+    validate(config, meshes.is_some())?;
     if F1.nrows() != basis1.n_vertices() {
         return Err(mismatch("fit", "F1", F1.shape(), "Phi1", basis1.Phi().shape()));
     }
@@ -130,11 +501,37 @@ pub fn fit(
     if F1.ncols() == 0 {
         return Err(Error::Empty { what: "descriptor set" });
     }
+    if let Some((mesh1, mesh2)) = meshes {
+        if mesh1.n_vertices() != basis1.n_vertices() {
+            return Err(mismatch(
+                "fit_with_meshes",
+                "mesh1",
+                (mesh1.n_vertices(), 3),
+                "Phi1",
+                basis1.Phi().shape(),
+            ));
+        }
+        if mesh2.n_vertices() != basis2.n_vertices() {
+            return Err(mismatch(
+                "fit_with_meshes",
+                "mesh2",
+                (mesh2.n_vertices(), 3),
+                "Phi2",
+                basis2.Phi().shape(),
+            ));
+        }
+    }
     check_finite("F1", F1)?;
     check_finite("F2", F2)?;
-    let P1 = descriptor_coefficients(basis1, Phi1, F1, config.normalize_descriptors)?;
-    let P2 = descriptor_coefficients(basis2, Phi2, F2, config.normalize_descriptors)?;
-    let mask = laplacian_mask(&basis1.Lambda()[..k1], &basis2.Lambda()[..k2]);
+    let F1n = normalized(basis1, F1, config.normalize_descriptors)?;
+    let F2n = normalized(basis2, F2, config.normalize_descriptors)?;
+    let P1 = project(basis1, Phi1, F1n.as_ref());
+    let P2 = project(basis2, Phi2, F2n.as_ref());
+    let (L1, L2) = (&basis1.Lambda()[..k1], &basis2.Lambda()[..k2]);
+    let mask = match config.laplacian_mask {
+        LaplacianMask::SquaredDifference => laplacian_mask(L1, L2),
+        LaplacianMask::Resolvent { gamma } => resolvent_mask(L1, L2, gamma),
+    };
 
     let s = (Phi1[(0, 0)] * Phi2[(0, 0)]).signum();
     let first_entry = s * (basis2.area() / basis1.area()).sqrt();
@@ -143,18 +540,131 @@ pub fn fit(
     let (w_d, w_l) = (config.descriptor_weight, config.laplacian_weight);
     let m = k1 - 1; // free unknowns per row
     let p = P1.ncols();
-    // Shared Gram matrix w_d P1' P1'ᵀ (m × m) and w_d P1' P2ᵀ (m × k2).
     let P1f = P1.as_ref().subrows(1, m);
     let mut G = Mat::<f64>::zeros(m, m);
     matmul(G.as_mut(), Accum::Replace, P1f, P1f.transpose(), w_d, Par::Seq);
     let trace: f64 = (0..m).map(|j| G[(j, j)]).sum();
     let eps = config.ridge * if m > 0 && trace > 0.0 { trace / m as f64 } else { 1.0 };
+
+    let use_ops = config.descriptor_commutativity_weight > 0.0 || config.orientation_weight > 0.0;
+    let solver = match config.solver {
+        FitSolver::Auto if !use_ops => FitSolver::ClosedForm,
+        FitSolver::Auto if k1 * k2 <= config.dense_limit => FitSolver::Dense,
+        FitSolver::Auto => FitSolver::Cg,
+        FitSolver::ClosedForm if use_ops => {
+            return Err(Error::InvalidParameter {
+                name: "solver",
+                value: f64::NAN,
+                expected: "Auto, Dense or Cg when an operator term (commutativity, orientation) is on",
+            });
+        }
+        other => other,
+    };
+    let closed = closed_form(&G, P1.as_ref(), P2.as_ref(), &mask, w_d, w_l, eps, first_entry)?;
+
+    // Operator pairs (Y_p, X_p) on every operator_stride-th descriptor.
+    let picked: Vec<usize> = (0..p).step_by(config.operator_stride).collect();
+    let sub = |F: &Mat<f64>| Mat::from_fn(F.nrows(), picked.len(), |i, c| F[(i, picked[c])]);
+    let mut ops: Vec<(Mat<f64>, Mat<f64>, f64, OpKind)> = Vec::new();
+    if config.descriptor_commutativity_weight > 0.0 {
+        let D1 = multiplication_operators(basis1, k1, sub(&F1n).as_ref())?;
+        let D2 = multiplication_operators(basis2, k2, sub(&F2n).as_ref())?;
+        let w = config.descriptor_commutativity_weight;
+        ops.extend(D1.into_iter().zip(D2).map(|(Y, X)| (Y, X, w, OpKind::Commutativity)));
+    }
+    if config.orientation_weight > 0.0 {
+        if let Some((mesh1, mesh2)) = meshes {
+            let O1 = orientation_operators(mesh1, basis1, k1, sub(&F1n).as_ref())?;
+            let O2 = orientation_operators(mesh2, basis2, k2, sub(&F2n).as_ref())?;
+            let sign = match config.orientation {
+                Orientation::Preserving => 1.0,
+                Orientation::Reversing => -1.0,
+            };
+            let w = config.orientation_weight;
+            ops.extend(O1.into_iter().zip(O2).map(|(Y, X)| (Y, X * sign, w, OpKind::Orientation)));
+        }
+    }
+    let q = Quadratic::new(w_d, w_l, eps, P1.as_ref(), mask.clone(), ops);
+    let energy_of = |C: MatRef<'_, f64>| {
+        let (d, l, r) = energies(C, P1.as_ref(), P2.as_ref(), mask.as_ref(), w_d, w_l, eps);
+        let (dc, or) = q.operator_energies(C);
+        (d, l, r, dc, or)
+    };
+
+    let mut cg_iterations = Vec::new();
+    let mut converged = true;
+    let C = match solver {
+        FitSolver::ClosedForm => closed,
+        _ => {
+            // b = w_d [P2 P1ᵀ]_free − [H(C0)]_free.
+            let mut C0 = Mat::<f64>::zeros(k2, k1);
+            C0[(0, 0)] = first_entry;
+            let mut Bfull = q.apply(C0.as_ref());
+            matmul(Bfull.as_mut(), Accum::Add, P2.as_ref(), P1.transpose(), -w_d, Par::Seq);
+            let n_free = k2 * m;
+            let b = Mat::from_fn(n_free, 1, |r, _| -Bfull[(r % k2, r / k2 + 1)]);
+            let x = if solver == FitSolver::Dense {
+                let H = q.assemble_free(k2);
+                let llt = H
+                    .llt(Side::Lower)
+                    .map_err(|_| Error::NotPositiveDefinite { what: "dense normal-equation", row: 0 })?;
+                llt.solve(b)
+            } else {
+                let x0 = Mat::from_fn(n_free, 1, |r, _| closed[(r % k2, r / k2 + 1)]);
+                let e0 = {
+                    let e = energy_of(C0.as_ref());
+                    e.0 + e.1 + e.2 + e.3 + e.4
+                };
+                let (x, its, ok) = pcg(&q, k2, k1, b.as_ref(), x0, e0, config)?;
+                cg_iterations = its;
+                converged = ok;
+                x
+            };
+            let mut C = C0;
+            for r in 0..n_free {
+                C[(r % k2, r / k2 + 1)] = x[(r, 0)];
+            }
+            C
+        }
+    };
+    let (d, l, r, dc, or) = energy_of(C.as_ref());
+    let info = FitInfo {
+        descriptor_energy: d,
+        laplacian_energy: l,
+        ridge_energy: r,
+        ridge: eps,
+        first_entry,
+        constant_mode_deviation,
+        n_descriptors: p,
+        descriptor_commutativity_energy: dc,
+        orientation_energy: or,
+        solver,
+        cg_iterations,
+        converged,
+    };
+    Ok((FunctionalMap::new(C)?, info))
+}
+
+/// The per-row closed form (module docs): k2 SPD systems of size k1 − 1, in parallel.
+#[allow(clippy::too_many_arguments)]
+fn closed_form(
+    G: &Mat<f64>,
+    P1: MatRef<'_, f64>,
+    P2: MatRef<'_, f64>,
+    mask: &Mat<f64>,
+    w_d: f64,
+    w_l: f64,
+    eps: f64,
+    first_entry: f64,
+) -> Result<Mat<f64>> {
+    let (k1, k2) = (P1.nrows(), P2.nrows());
+    let m = k1 - 1;
+    let P1f = P1.subrows(1, m);
     let mut B = Mat::<f64>::zeros(m, k2);
     matmul(B.as_mut(), Accum::Replace, P1f, P2.transpose(), w_d, Par::Seq);
     // Fixed first column: f_0 = first_entry, f_i = 0 otherwise; rhs_i −= w_d f_i P1' P1[0,:]ᵀ.
     let mut g0 = Mat::<f64>::zeros(m, 1);
-    matmul(g0.as_mut(), Accum::Replace, P1f, P1.as_ref().subrows(0, 1).transpose(), w_d, Par::Seq);
-
+    matmul(g0.as_mut(), Accum::Replace, P1f, P1.subrows(0, 1).transpose(), w_d, Par::Seq);
     let rows: Vec<Result<Vec<f64>>> = (0..k2)
         .into_par_iter()
         .map(|i| {
@@ -180,34 +690,109 @@ pub fn fit(
             C[(i, j + 1)] = v;
         }
     }
-    let energies = energies(C.as_ref(), P1.as_ref(), P2.as_ref(), mask.as_ref(), w_d, w_l, eps);
-    let info = FitInfo {
-        descriptor_energy: energies.0,
-        laplacian_energy: energies.1,
-        ridge_energy: energies.2,
-        ridge: eps,
-        first_entry,
-        constant_mode_deviation,
-        n_descriptors: p,
-    };
-    Ok((FunctionalMap::new(C)?, info))
+    Ok(C)
 }
 
-/// `Φᵀ A F̂` (k × p) with `F̂` the A-normalised descriptors (when asked).
-fn descriptor_coefficients(
-    basis: &ShapeBasis<'_>,
-    Phi: MatRef<'_, f64>,
-    F: MatRef<'_, f64>,
-    normalize: bool,
-) -> Result<Mat<f64>> {
+/// Preconditioned CG on the free entries (module docs), from `x0`; `e0` is the energy at the
+/// fixed part alone, so that `E(x) = e0 − ½ xᵀ(b + r)`.
+fn pcg(
+    q: &Quadratic,
+    k2: usize,
+    k1: usize,
+    b: MatRef<'_, f64>,
+    x0: Mat<f64>,
+    e0: f64,
+    config: &FitConfig,
+) -> Result<(Mat<f64>, Vec<CgIteration>, bool)> {
+    let n_free = b.nrows();
+    let blocks = q.row_blocks(k2)?;
+    let to_mat = |v: MatRef<'_, f64>| {
+        let mut C = Mat::<f64>::zeros(k2, k1);
+        for r in 0..n_free {
+            C[(r % k2, r / k2 + 1)] = v[(r, 0)];
+        }
+        C
+    };
+    let h = |v: MatRef<'_, f64>| {
+        let HC = q.apply(to_mat(v).as_ref());
+        Mat::from_fn(n_free, 1, |r, _| HC[(r % k2, r / k2 + 1)])
+    };
+    let precondition = |r: MatRef<'_, f64>| {
+        let m = k1 - 1;
+        let parts: Vec<Mat<f64>> = (0..k2)
+            .into_par_iter()
+            .map(|i| blocks[i].solve(Mat::from_fn(m, 1, |j, _| r[(j * k2 + i, 0)])))
+            .collect();
+        Mat::from_fn(n_free, 1, |rr, _| parts[rr % k2][(rr / k2, 0)])
+    };
+    let dot =
+        |a: MatRef<'_, f64>, c: MatRef<'_, f64>| (0..n_free).map(|i| a[(i, 0)] * c[(i, 0)]).sum::<f64>();
+    let b_norm = b.norm_l2();
+    let mut x = x0;
+    let mut r = b.to_owned() - h(x.as_ref());
+    let mut iterations = Vec::new();
+    if b_norm == 0.0 || r.norm_l2() <= config.cg_tolerance * b_norm {
+        return Ok((x, iterations, true));
+    }
+    let mut z = precondition(r.as_ref());
+    let mut d = z.clone();
+    let mut rz = dot(r.as_ref(), z.as_ref());
+    for _ in 0..config.cg_max_iterations {
+        let Hd = h(d.as_ref());
+        let dHd = dot(d.as_ref(), Hd.as_ref());
+        if !(dHd > 0.0) {
+            return Err(Error::NotPositiveDefinite { what: "CG normal-equation", row: 0 });
+        }
+        let alpha = rz / dHd;
+        x += &d * alpha;
+        r -= &Hd * alpha;
+        let rel = r.norm_l2() / b_norm;
+        let bx: f64 = (0..n_free).map(|i| x[(i, 0)] * (b[(i, 0)] + r[(i, 0)])).sum();
+        iterations.push(CgIteration { relative_residual: rel, energy: e0 - 0.5 * bx });
+        if rel <= config.cg_tolerance {
+            return Ok((x, iterations, true));
+        }
+        z = precondition(r.as_ref());
+        let rz_new = dot(r.as_ref(), z.as_ref());
+        let beta = rz_new / rz;
+        rz = rz_new;
+        d = &z + &d * beta;
+    }
+    Ok((x, iterations, false))
+}
+
+/// The descriptors, each column divided by its A-norm when asked.
+fn normalized(basis: &ShapeBasis<'_>, F: MatRef<'_, f64>, normalize: bool) -> Result<Mat<f64>> {
     let mut F = F.to_owned();
     if normalize {
         opsurf_spectral::descriptors::normalize_columns(F.as_mut(), basis.A())?;
     }
-    let AF = basis.mass_times(F.as_ref());
+    Ok(F)
+}
+
+/// `Φᵀ A F` (k × p).
+fn project(basis: &ShapeBasis<'_>, Phi: MatRef<'_, f64>, F: MatRef<'_, f64>) -> Mat<f64> {
+    let AF = basis.mass_times(F);
     let mut P = Mat::<f64>::zeros(Phi.ncols(), F.ncols());
     matmul(P.as_mut(), Accum::Replace, Phi.transpose(), AF.as_ref(), 1.0, get_global_parallelism());
-    Ok(P)
+    P
+}
+
+/// The resolvent mask (see [`LaplacianMask::Resolvent`]), divided by its sum.
+pub(crate) fn resolvent_mask(Lambda1: &[f64], Lambda2: &[f64], gamma: f64) -> Mat<f64> {
+    let scale = Lambda1.iter().chain(Lambda2).fold(0.0_f64, |a, &b| a.max(b.abs()));
+    let parts = |l: f64| {
+        let mu = if scale > 0.0 { (l.abs() / scale).powf(gamma) } else { 0.0 };
+        let d = 1.0 + mu * mu;
+        (mu / d, 1.0 / d)
+    };
+    let M = Mat::from_fn(Lambda2.len(), Lambda1.len(), |i, j| {
+        let (a2, b2) = parts(Lambda2[i]);
+        let (a1, b1) = parts(Lambda1[j]);
+        (a2 - a1).powi(2) + (b2 - b1).powi(2)
+    });
+    let sum: f64 = (0..M.ncols()).map(|j| M.col(j).iter().sum::<f64>()).sum();
+    if sum > 0.0 { Mat::from_fn(M.nrows(), M.ncols(), |i, j| M[(i, j)] / sum) } else { M }
 }
 
 /// `M_ij = (λ2_i − λ1_j)² / Σ_ab (λ2_a − λ1_b)²` (k2 × k1); all zero when the sum is 0.

@@ -101,15 +101,22 @@
 
 mod convert;
 mod error;
+pub mod eval;
 mod fit;
 pub mod nn;
+pub mod operators;
+mod precise;
 mod refine;
+mod sampling;
 mod types;
 
 pub use convert::{P2pMethod, fmap_to_p2p, p2p_to_fmap, p2p_to_fmap_lstsq};
 pub use error::{Error, Result};
-pub use fit::{FitConfig, FitInfo, fit};
+pub use fit::{CgIteration, FitConfig, FitInfo, FitSolver, LaplacianMask, Orientation, fit, fit_with_meshes};
+pub use precise::{PreciseConfig, PreciseInfo, PrecisePointMap, fmap_to_p2p_precise, p2p_to_fmap_precise};
 pub use refine::{
     IcpConfig, IcpInfo, IcpIteration, ZoomOutConfig, ZoomOutInfo, ZoomOutIteration, icp, zoomout,
+    zoomout_sampled,
 };
+pub use sampling::{FpsMetric, farthest_point_sampling};
 pub use types::{FunctionalMap, PointMap, ShapeBasis};

@@ -18,7 +18,6 @@
 use faer::Mat;
 
 use crate::convert::{fmap_to_p2p_neighbors, gathered_product};
-use crate::types::mismatch;
 use crate::{Error, FunctionalMap, P2pMethod, PointMap, Result, ShapeBasis};
 
 /// Options of [`icp`].
@@ -101,22 +100,27 @@ pub fn icp(
     Ok((FunctionalMap::new(C)?, PointMap::new(nn.index, basis1.n_vertices())?, info))
 }
 
-/// Options of [`zoomout`].
+/// Options of [`zoomout`] and [`zoomout_sampled`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ZoomOutConfig {
-    /// The final size `k_max` of the square map (default 100). Both bases need at least
-    /// `k_max` functions; must be at least the size of the initial map.
+    /// The final number of columns `k1_max` of the map (basis functions of shape 1; default
+    /// 100). Basis 1 needs at least that many functions; must be at least the initial k1.
     pub k_max: usize,
-    /// Growth per iteration (default 1, "always a safe choice" per ZoomOut; 2–5 also work).
-    /// Must be ≥ 1.
+    /// Growth of k1 per iteration (default 1, "always a safe choice" per ZoomOut; 2–5 also
+    /// work). Must be ≥ 1.
     pub step: usize,
     /// The point-map conversion of each step (default [`P2pMethod::Standard`], as ZoomOut).
     pub method: P2pMethod,
+    /// Rectangular ZoomOut: the final number of rows `k2_max` (basis functions of shape 2);
+    /// `None` (default) means `k_max`, a square final map.
+    pub k2_max: Option<usize>,
+    /// Rectangular ZoomOut: growth of k2 per iteration; `None` (default) means `step`.
+    pub step2: Option<usize>,
 }
 
 impl Default for ZoomOutConfig {
     fn default() -> Self {
-        Self { k_max: 100, step: 1, method: P2pMethod::Standard }
+        Self { k_max: 100, step: 1, method: P2pMethod::Standard, k2_max: None, step2: None }
     }
 }
 
@@ -145,62 +149,203 @@ pub struct ZoomOutInfo {
     pub final_energy: f64,
 }
 
-/// ZoomOut refinement of a square `C_12` (k0 × k0; shape 1 → shape 2 for functions) up to
-/// `k_max × k_max`, with the A2-weighted conversion. Returns the final `C_12` (k_max × k_max),
-/// its point map `T_21` (shape 2 → shape 1) and the per-iteration report.
+/// ZoomOut refinement of `C_12` (k2 × k1; shape 1 → shape 2 for functions) up to
+/// `k2_max × k_max`, with the A2-weighted conversion. Returns the final `C_12`, its point map
+/// `T_21` (shape 2 → shape 1) and the per-iteration report.
 ///
-/// With `k_max = k0` it is a single conversion to a point map.
+/// Square by default (`k2_max = k_max`, one step for both sizes); with `k2_max`/`step2` set
+/// the two sizes grow at their own rates (rectangular ZoomOut, e.g. for partial shapes,
+/// ZoomOut §5.2.5), each clamped at its maximum, until both are reached. With the final sizes
+/// equal to the initial ones it is a single conversion to a point map.
 ///
 /// # Errors
-/// [`Error::ShapeMismatch`] for a non-square `C_12`, [`Error::InvalidParameter`] for `step = 0`
-/// or `k_max < k0`, [`Error::BasisTooSmall`] when a basis has fewer than `k_max` functions.
+/// [`Error::InvalidParameter`] for `step = 0`, `step2 = 0`, or final sizes below the initial
+/// ones, [`Error::BasisTooSmall`] when a basis has fewer functions than its final size.
 pub fn zoomout(
     C_12: &FunctionalMap,
     basis1: &ShapeBasis<'_>,
     basis2: &ShapeBasis<'_>,
     config: &ZoomOutConfig,
 ) -> Result<(FunctionalMap, PointMap, ZoomOutInfo)> {
-    let k0 = C_12.k1();
-    if C_12.k2() != k0 {
-        return Err(mismatch("zoomout", "C_12 (k2 × k1)", C_12.C_12().shape(), "a square map", (k0, k0)));
-    }
-    if config.step == 0 {
-        return Err(Error::InvalidParameter { name: "step", value: 0.0, expected: "a step ≥ 1" });
-    }
-    if config.k_max < k0 {
-        return Err(Error::InvalidParameter {
-            name: "k_max",
-            value: config.k_max as f64,
-            expected: "at least the size k0 of the initial map",
-        });
-    }
-    let Phi1 = basis1.leading(config.k_max, 1)?;
-    let Phi2 = basis2.leading(config.k_max, 2)?;
+    let schedule = Schedule::new(C_12, config)?;
+    let Phi1 = basis1.leading(schedule.k1_max, 1)?;
+    let Phi2 = basis2.leading(schedule.k2_max, 2)?;
     let A2Phi2 = basis2.mass_times(Phi2);
     let mut C = C_12.C_12().to_owned();
-    let mut k = k0;
     let mut previous: Option<Vec<u32>> = None;
     let mut iterations = Vec::new();
-    while k < config.k_max {
+    let (mut k1, mut k2) = (C_12.k1(), C_12.k2());
+    while let Some((n1, n2)) = schedule.next(k1, k2) {
         let nn = fmap_to_p2p_neighbors(C.as_ref(), basis1, basis2, config.method)?;
-        let next = (k + config.step).min(config.k_max);
-        C = gathered_product(A2Phi2.as_ref().subcols(0, next), Phi1.subcols(0, next), &nn.index);
+        C = gathered_product(A2Phi2.as_ref().subcols(0, n2), Phi1.subcols(0, n1), &nn.index);
         let changed_vertices = match &previous {
             Some(p) => p.iter().zip(&nn.index).filter(|(a, b)| a != b).count(),
             None => nn.index.len(),
         };
         iterations.push(ZoomOutIteration {
-            k,
+            k: k1,
             nn_energy: mean(&nn.sq_dist),
             orthogonality_defect: orthogonality_defect(&C),
             changed_vertices,
         });
         previous = Some(nn.index);
-        k = next;
+        (k1, k2) = (n1, n2);
     }
     let nn = fmap_to_p2p_neighbors(C.as_ref(), basis1, basis2, config.method)?;
     let info = ZoomOutInfo { iterations, final_energy: mean(&nn.sq_dist) };
     Ok((FunctionalMap::new(C)?, PointMap::new(nn.index, basis1.n_vertices())?, info))
+}
+
+/// Fast (sub-sampled) ZoomOut (ZoomOut §4.2.2): every iteration uses only the sampled
+/// vertices, `samples1` of shape 1 and `samples2` of shape 2 (e.g. from
+/// [`crate::farthest_point_sampling`]; ZoomOut uses ~100–500 samples):
+///
+/// ```text
+/// T_21(y) = argmin_{x ∈ samples1} ‖Φ1[x, :k1] C_12ᵀ − Φ2[y, :k2]‖     for y ∈ samples2,
+/// C_12    = argmin_C ‖Φ2[samples2, :k2'] C − Φ1[T_21(samples2), :k1']‖_F   (least squares)
+/// ```
+///
+/// and only the final point map is computed densely, on all vertices (with the chosen
+/// conversion). Cost per iteration `O(s1 s2 k + s2 k²)` instead of `O(n1 n2 k)`. The returned
+/// info's energies are over the samples, except `final_energy` (all vertices).
+///
+/// # Errors
+/// As [`zoomout`]; [`Error::SampleOutOfRange`] for a sample that is not a vertex,
+/// [`Error::Empty`] for no sample, [`Error::TooFewSamples`] when `samples2` has fewer than
+/// `k2_max` vertices, [`Error::NotPositiveDefinite`] when the sampled basis is rank deficient.
+pub fn zoomout_sampled(
+    C_12: &FunctionalMap,
+    basis1: &ShapeBasis<'_>,
+    basis2: &ShapeBasis<'_>,
+    samples1: &[u32],
+    samples2: &[u32],
+    config: &ZoomOutConfig,
+) -> Result<(FunctionalMap, PointMap, ZoomOutInfo)> {
+    let schedule = Schedule::new(C_12, config)?;
+    let Phi1 = basis1.leading(schedule.k1_max, 1)?;
+    let Phi2 = basis2.leading(schedule.k2_max, 2)?;
+    let (n1, n2) = (basis1.n_vertices(), basis2.n_vertices());
+    for (samples, n) in [(samples1, n1), (samples2, n2)] {
+        if samples.is_empty() {
+            return Err(Error::Empty { what: "sample set" });
+        }
+        if let Some(&sample) = samples.iter().find(|&&v| v as usize >= n) {
+            return Err(Error::SampleOutOfRange { sample, n2: n });
+        }
+    }
+    if samples2.len() < schedule.k2_max {
+        return Err(Error::TooFewSamples { samples: samples2.len(), k2: schedule.k2_max });
+    }
+    // Sampled bases (rows of the samples) and the sampled map as a map between sample sets.
+    let S1 = Mat::from_fn(samples1.len(), schedule.k1_max, |r, j| Phi1[(samples1[r] as usize, j)]);
+    let S2 = Mat::from_fn(samples2.len(), schedule.k2_max, |r, j| Phi2[(samples2[r] as usize, j)]);
+    let mut C = C_12.C_12().to_owned();
+    let mut previous: Option<Vec<u32>> = None;
+    let mut iterations = Vec::new();
+    let (mut k1, mut k2) = (C_12.k1(), C_12.k2());
+    while let Some((m1, m2)) = schedule.next(k1, k2) {
+        let nn = sampled_neighbors(C.as_ref(), S1.as_ref(), S2.as_ref(), config.method)?;
+        C = sampled_lstsq(S1.as_ref(), S2.as_ref(), &nn.index, m1, m2)?;
+        let changed_vertices = match &previous {
+            Some(p) => p.iter().zip(&nn.index).filter(|(a, b)| a != b).count(),
+            None => nn.index.len(),
+        };
+        iterations.push(ZoomOutIteration {
+            k: k1,
+            nn_energy: mean(&nn.sq_dist),
+            orthogonality_defect: orthogonality_defect(&C),
+            changed_vertices,
+        });
+        previous = Some(nn.index);
+        (k1, k2) = (m1, m2);
+    }
+    let nn = fmap_to_p2p_neighbors(C.as_ref(), basis1, basis2, config.method)?;
+    let info = ZoomOutInfo { iterations, final_energy: mean(&nn.sq_dist) };
+    Ok((FunctionalMap::new(C)?, PointMap::new(nn.index, n1)?, info))
+}
+
+/// Nearest neighbours between sampled embeddings (indices into the sample list of shape 1).
+fn sampled_neighbors(
+    C: faer::MatRef<'_, f64>,
+    S1: faer::MatRef<'_, f64>,
+    S2: faer::MatRef<'_, f64>,
+    method: P2pMethod,
+) -> Result<crate::nn::Neighbors> {
+    let (k2, k1) = C.shape();
+    let (B1, B2) = (S1.subcols(0, k1), S2.subcols(0, k2));
+    match method {
+        P2pMethod::Standard => crate::nn::nearest_neighbors(B2, (B1 * C.transpose()).as_ref()),
+        P2pMethod::Adjoint => crate::nn::nearest_neighbors((B2 * C).as_ref(), B1),
+    }
+}
+
+/// `argmin_C ‖S2[:, :m2] C − S1[T, :m1]‖_F` by QR (m2 × m1).
+fn sampled_lstsq(
+    S1: faer::MatRef<'_, f64>,
+    S2: faer::MatRef<'_, f64>,
+    T: &[u32],
+    m1: usize,
+    m2: usize,
+) -> Result<Mat<f64>> {
+    use faer::linalg::solvers::SolveLstsqCore;
+    let B2 = S2.subcols(0, m2).to_owned();
+    let mut rhs = Mat::from_fn(T.len(), m1, |r, j| S1[(T[r] as usize, j)]);
+    let qr = B2.qr();
+    let R = qr.R();
+    let r_max = (0..m2).map(|i| R[(i, i)].abs()).fold(0.0_f64, f64::max);
+    let tol = r_max * f64::EPSILON * T.len() as f64;
+    if let Some(row) = (0..m2).find(|&i| R[(i, i)].is_nan() || R[(i, i)].abs() <= tol) {
+        return Err(Error::NotPositiveDefinite {
+            what: "sampled basis Phi2[samples, :] (rank deficient)",
+            row,
+        });
+    }
+    qr.solve_lstsq_in_place_with_conj(faer::Conj::No, rhs.as_mut());
+    Ok(rhs.as_ref().subrows(0, m2).to_owned())
+}
+
+/// The ZoomOut size schedule: (k1, k2) grow by (step, step2) up to (k1_max, k2_max).
+struct Schedule {
+    k1_max: usize,
+    k2_max: usize,
+    step1: usize,
+    step2: usize,
+}
+
+impl Schedule {
+    fn new(C_12: &FunctionalMap, config: &ZoomOutConfig) -> Result<Self> {
+        let step2 = config.step2.unwrap_or(config.step);
+        if config.step == 0 {
+            return Err(Error::InvalidParameter { name: "step", value: 0.0, expected: "a step ≥ 1" });
+        }
+        if step2 == 0 {
+            return Err(Error::InvalidParameter { name: "step2", value: 0.0, expected: "a step ≥ 1" });
+        }
+        let k2_max = config.k2_max.unwrap_or(config.k_max);
+        if config.k_max < C_12.k1() {
+            return Err(Error::InvalidParameter {
+                name: "k_max",
+                value: config.k_max as f64,
+                expected: "at least the size k1 of the initial map",
+            });
+        }
+        if k2_max < C_12.k2() {
+            return Err(Error::InvalidParameter {
+                name: "k2_max",
+                value: k2_max as f64,
+                expected: "at least the size k2 of the initial map",
+            });
+        }
+        Ok(Self { k1_max: config.k_max, k2_max, step1: config.step, step2 })
+    }
+
+    /// The sizes after (k1, k2), or `None` when both are at their maximum.
+    fn next(&self, k1: usize, k2: usize) -> Option<(usize, usize)> {
+        if k1 >= self.k1_max && k2 >= self.k2_max {
+            return None;
+        }
+        Some(((k1 + self.step1).min(self.k1_max), (k2 + self.step2).min(self.k2_max)))
+    }
 }
 
 /// `U Vᵀ` from the thin SVD `C = U Σ Vᵀ`: the nearest matrix (Frobenius) with orthonormal
@@ -210,7 +355,7 @@ pub(crate) fn orthogonal_projection(C: &Mat<f64>) -> Result<Mat<f64>> {
     Ok(svd.U() * svd.V().transpose())
 }
 
-/// `(1/k) ‖Cᵀ C − I‖²_F` for a k × k matrix C (or k1 columns).
+/// `(1/k1) ‖Cᵀ C − I‖²_F` for a k2 × k1 matrix C.
 fn orthogonality_defect(C: &Mat<f64>) -> f64 {
     let CtC = C.transpose() * C;
     let k = CtC.nrows();

@@ -187,6 +187,7 @@ fn closed_form_equals_the_minimiser_of_the_full_quadratic() {
             laplacian_weight: w_l,
             ridge,
             normalize_descriptors: true,
+            ..FitConfig::default()
         };
         let (C, info) = fit(&s1.view(), &s2.view(), F1.as_ref(), F2.as_ref(), &config).unwrap();
         let C = C.C_12();
@@ -295,7 +296,7 @@ fn zoomout_from_the_ground_truth_is_a_fixed_point() {
     let (b1, b2) = (s1.view(), s2.view());
     let T_gt = PointMap::new(gt.clone(), mesh.n_vertices()).unwrap();
     let C0 = p2p_to_fmap(&T_gt, &b1, &b2, k0, k0).unwrap();
-    let config = ZoomOutConfig { k_max, step: 4, method: P2pMethod::Standard };
+    let config = ZoomOutConfig { k_max, step: 4, method: P2pMethod::Standard, ..ZoomOutConfig::default() };
     let (C, T, info) = zoomout(&C0, &b1, &b2, &config).unwrap();
     assert_eq!(T.T_21(), &gt[..], "{} vertices differ", T.count_differences(&T_gt));
     assert_eq!((C.k1(), C.k2()), (k_max, k_max));
@@ -308,7 +309,7 @@ fn zoomout_from_the_ground_truth_is_a_fixed_point() {
         assert_eq!(it.changed_vertices, if t == 0 { mesh.n_vertices() } else { 0 });
     }
     // A schedule whose last step is shorter (8 → 12 → 15) and the adjoint conversion.
-    let config = ZoomOutConfig { k_max: 15, step: 4, method: P2pMethod::Adjoint };
+    let config = ZoomOutConfig { k_max: 15, step: 4, method: P2pMethod::Adjoint, ..ZoomOutConfig::default() };
     let (C, T, info) = zoomout(&C0, &b1, &b2, &config).unwrap();
     assert_eq!(info.iterations.iter().map(|it| it.k).collect::<Vec<_>>(), vec![8, 12]);
     assert_eq!((C.k1(), C.k2()), (15, 15));
@@ -344,7 +345,9 @@ fn invalid_inputs_are_errors() {
         Err(Error::SampleOutOfRange { sample: 999, .. })
     ));
     let rect = FunctionalMap::new(Mat::identity(4, 3)).unwrap();
-    assert!(matches!(zoomout(&rect, &b, &b, &ZoomOutConfig::default()), Err(Error::ShapeMismatch { .. })));
+    assert!(matches!(zoomout(&rect, &b, &b, &ZoomOutConfig::default()), Err(Error::BasisTooSmall { .. })));
+    let shrink = ZoomOutConfig { k_max: 5, k2_max: Some(3), ..ZoomOutConfig::default() };
+    assert!(matches!(zoomout(&rect, &b, &b, &shrink), Err(Error::InvalidParameter { name: "k2_max", .. })));
     let sq = FunctionalMap::identity(4).unwrap();
     let config = ZoomOutConfig { k_max: 6, step: 0, ..ZoomOutConfig::default() };
     assert!(matches!(zoomout(&sq, &b, &b, &config), Err(Error::InvalidParameter { name: "step", .. })));

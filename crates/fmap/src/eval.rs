@@ -80,7 +80,7 @@ impl GeodesicMethod {
 }
 
 enum Solver {
-    Exact(ExactGeodesic),
+    Exact(Box<ExactGeodesic>),
     Heat(Box<HeatGeodesics>),
 }
 
@@ -125,7 +125,7 @@ impl SurfaceDistances {
     /// positive area.
     pub fn exact(mesh: &TriMesh) -> Result<Self> {
         let solver = ExactGeodesic::new(mesh).map_err(Error::Geodesic)?;
-        Self::with_solver(mesh, Solver::Exact(solver))
+        Self::with_solver(mesh, Solver::Exact(Box::new(solver)))
     }
 
     /// Heat-method geodesic distances on `mesh` (both systems factored once).
@@ -809,7 +809,7 @@ pub fn continuity(T_21: &PointMap, mesh2: &TriMesh, distances_1: &SurfaceDistanc
     let p2 = mesh2.positions();
     let edges: Vec<([u32; 2], f64)> =
         mesh_edges(mesh2).into_iter().map(|e| (e, chord(p2, e[0], e[1]))).filter(|(_, l)| *l > 0.0).collect();
-    if edges.is_empty() || !(area2 > 0.0) {
+    if edges.is_empty() || area2.is_nan() || area2 <= 0.0 {
         return Err(Error::Empty { what: "edges of positive length in mesh2" });
     }
     let T = T_21.T_21();

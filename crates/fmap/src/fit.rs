@@ -740,7 +740,7 @@ fn pcg(
     for _ in 0..config.cg_max_iterations {
         let Hd = h(d.as_ref());
         let dHd = dot(d.as_ref(), Hd.as_ref());
-        if !(dHd > 0.0) {
+        if dHd.is_nan() || dHd <= 0.0 {
             return Err(Error::NotPositiveDefinite { what: "CG normal-equation", row: 0 });
         }
         let alpha = rz / dHd;

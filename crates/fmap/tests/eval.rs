@@ -271,3 +271,44 @@ fn disconnected_pairs_are_unreachable_not_averaged() {
     assert!((e.mean - 1.0 / 1.0f64.sqrt()).abs() < 1e-12, "{}", e.mean);
     assert_eq!(e.query.n_unbounded_reruns, 1);
 }
+
+#[test]
+fn tosca_cat_remeshed_ground_truth_and_its_mirror() {
+    // Real data: cat0 ↔ cat1, independently remeshed (~5k vertices each), .vts ground truth.
+    let Some(shared) = opsurf_test_support::shared_dir() else {
+        eprintln!("skipped: shared data not found");
+        return;
+    };
+    let dir = shared.join("data/tosca/remeshed_5k");
+    let mesh1 = opsurf_mesh_io::off::read(dir.join("cat0.off")).unwrap();
+    let mesh2 = opsurf_mesh_io::off::read(dir.join("cat1.off")).unwrap();
+    let (n1, n2) = (mesh1.n_vertices(), mesh2.n_vertices());
+    let gt = GroundTruth::read_vts(dir.join("corres/cat1.vts"), dir.join("corres/cat0.vts"), n2, n1).unwrap();
+    let mirror =
+        GroundTruth::read_vts(dir.join("corres/cat1.vts"), dir.join("corres/cat0.sym.vts"), n2, n1).unwrap();
+    let t = std::time::Instant::now();
+    let exact = SurfaceDistances::exact(&mesh1).unwrap();
+    let heat = SurfaceDistances::heat(&mesh1, &HeatOptions::default()).unwrap();
+    // The ground truth evaluated against itself is exact; the mirrored ground truth is far off.
+    // Every 100th row (exact distances cost ~0.1 s per source on 5k vertices here).
+    let rows = |v: &[u32]| v.iter().step_by(100).copied().collect::<Vec<u32>>();
+    let (v1, v1_mirror) = (rows(gt.vertices1()), rows(mirror.vertices1()));
+    let self_err = geodesic_errors(&v1, &v1, &heat).unwrap();
+    assert_eq!(self_err.max, 0.0);
+    let e_exact = geodesic_errors(&v1_mirror, &v1, &exact).unwrap();
+    let t_exact = t.elapsed();
+    let e_heat = geodesic_errors(&v1_mirror, &v1, &heat).unwrap();
+    eprintln!(
+        "cat0: mirrored ground truth, mean error exact {:.4} heat {:.4} ({} sources, exact in {:.2?}, total {:.2?})",
+        e_exact.mean,
+        e_heat.mean,
+        e_exact.query.n_sources,
+        t_exact,
+        t.elapsed()
+    );
+    assert!(e_exact.mean > 0.05, "the mirror image is not close: {}", e_exact.mean);
+    assert!((e_heat.mean - e_exact.mean).abs() < 0.03 * e_exact.mean);
+    // Most rows of the mirrored ground truth are farther than 2% of √area from the truth.
+    let curve = e_exact.curve(&[0.02]);
+    assert!(curve.fractions[0] < 0.2, "{:?}", curve);
+}

@@ -862,3 +862,47 @@ fn chord(p: &[[f64; 3]], a: u32, b: u32) -> f64 {
     let (x, y) = (p[a as usize], p[b as usize]);
     ((x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2)).sqrt()
 }
+
+/// Geodesic errors of a precise (barycentric) map against ground truth, on shape 1: for row r
+/// with image point `p = Σ_i w_i v_i` in a triangle of shape 1 and true vertex `x_r`,
+/// `ε_r = Σ_i w_i d_1(x_r, v_i) / √area(S1)`, the distance field of `x_r` interpolated linearly
+/// in the triangle (exact at the vertices; an upper bound of the polyhedral distance inside a
+/// triangle when the field is concave there, accurate to the square of the triangle size
+/// otherwise). Each distinct true vertex is solved once, as in [`map_geodesic_errors`].
+///
+/// # Errors
+/// [`Error::ShapeMismatch`] when the map, the ground truth and `distances_1` disagree on the
+/// sizes; [`Error::Geodesic`].
+pub fn precise_map_geodesic_errors(
+    T_21: &crate::PrecisePointMap,
+    ground_truth: &GroundTruth,
+    distances_1: &SurfaceDistances,
+) -> Result<GeodesicErrors> {
+    let (n2, n1) = ground_truth.sizes();
+    if T_21.n2() != n2 || T_21.n1() != n1 || distances_1.n_vertices() != n1 {
+        return Err(crate::types::mismatch(
+            "precise_map_geodesic_errors",
+            "T_21 (n2 × n1)",
+            (T_21.n2(), T_21.n1()),
+            "ground truth (n2 × n1)",
+            (n2, n1),
+        ));
+    }
+    let mut pairs = Vec::with_capacity(3 * ground_truth.len());
+    for (&y, &x) in ground_truth.vertices2().iter().zip(ground_truth.vertices1()) {
+        for &v in &T_21.triangles()[y as usize] {
+            pairs.push((x, v));
+        }
+    }
+    let (d, query) = distances_1.pair_distances(&pairs)?;
+    let values = ground_truth
+        .vertices2()
+        .iter()
+        .enumerate()
+        .map(|(r, &y)| {
+            let w = T_21.weights()[y as usize];
+            (0..3).filter(|&i| w[i] > 0.0).map(|i| w[i] * d[3 * r + i]).sum()
+        })
+        .collect();
+    Ok(summarise(values, distances_1, false, 0, query))
+}

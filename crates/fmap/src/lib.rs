@@ -33,24 +33,42 @@
 //! `emb1 = Φ1`, `emb2 = Φ2 C_12` (adjoint). The search is exact brute force by tiled GEMM
 //! ([`nn`]), which in 20–200 dimensions beats trees; ties go to the smallest vertex index.
 //!
-//! **Estimation** ([`fit`]): with A-normalised descriptors projected as `P1 = Φ1ᵀ A1 F1`,
-//! `P2 = Φ2ᵀ A2 F2` (k × p),
+//! **Estimation** ([`fit`], [`fit_with_meshes`]): with A-normalised descriptors projected as
+//! `P1 = Φ1ᵀ A1 F1`, `P2 = Φ2ᵀ A2 F2` (k × p),
 //!
 //! ```text
-//! E(C) = ½ w_d ‖C P1 − P2‖²_F + ½ w_l Σ_ij M_ij C_ij² + ½ ε ‖C[:, 2..]‖²_F,
-//! M_ij = (λ2_i − λ1_j)² / Σ_ab (λ2_a − λ1_b)²,
+//! E(C) = ½ w_d ‖C P1 − P2‖²_F + ½ w_l Σ_ij M_ij C_ij² + ½ ε ‖C[:, 2..]‖²_F
+//!      + ½ w_dc Σ_p ‖C D1_p − D2_p C‖²_F + ½ w_o Σ_p ‖C O1_p ∓ O2_p C‖²_F,
+//! M_ij = (λ2_i − λ1_j)² / Σ_ab (λ2_a − λ1_b)²   (or the resolvent mask),
 //! ```
 //!
-//! with the first column fixed. Rows decouple: row i's free part solves
+//! with the first column fixed, `D_p = Φᵀ A diag(f_p) Φ` the multiplication operators
+//! (Nogneng & Ovsjanikov 2017) and `O_p = Φᵀ W_{N×∇f_p} Φ` the orientation operators (Ren et
+//! al. 2018; [`operators`]). Every term is quadratic, so the minimiser is computed exactly.
+//! Without operator terms the rows decouple: row i's free part solves
 //! `(w_d P1' P1'ᵀ + diag_j(w_l M_ij + ε)) x_i = w_d P1' (P2[i,:] − C_i1 P1[1,:])ᵀ` (`P1'`: rows
-//! 2..k1 of P1), k2 independent SPD systems solved exactly, in parallel (spec §2.5).
+//! 2..k1 of P1), k2 independent SPD systems (spec §2.5). With them, one SPD system of size
+//! k2(k1 − 1), assembled densely (Kronecker form, one GEMM for the cross terms) and factored,
+//! or solved matrix-free by conjugate gradients preconditioned with its exact row blocks.
 //!
-//! **ICP** ([`icp`]): alternate `T_21 ← NN(Φ2, Φ1 C_12ᵀ)`, `C' ← Φ2ᵀ A2 Π_21 Φ1`, and the
+//! //! **ICP** ([`icp`]): alternate `T_21 ← NN(Φ2, Φ1 C_12ᵀ)`, `C' ← Φ2ᵀ A2 Π_21 Φ1`, and the
 //! orthogonal projection `C_12 ← U I Vᵀ` of the SVD `C' = U Σ Vᵀ` (spec §2.6).
 //!
 //! **ZoomOut** ([`zoomout`]): from a k0 × k0 map, at each size k convert to a point map with
 //! the first k functions and back to a map of size `k + step`, up to `k_max` (spec §2.7); this
-//! is half-quadratic splitting of `Σ_k (1/k) ‖C_kᵀ C_k − I‖²_F`.
+//! is half-quadratic splitting of `Σ_k (1/k) ‖C_kᵀ C_k − I‖²_F`. Rectangular maps grow k1 and
+//! k2 at their own rates; the fast variant [`zoomout_sampled`] works on farthest-point samples
+//! ([`farthest_point_sampling`], Euclidean or edge-graph) with least-squares conversions, and
+//! converts densely only at the end.
+//!
+//! **Precise maps** ([`fmap_to_p2p_precise`]; Ezuz & Ben-Chen 2017): each vertex of shape 2
+//! goes to the closest point of the embedded triangles of shape 1 (barycentric
+//! [`PrecisePointMap`]); [`p2p_to_fmap_precise`] interpolates `Φ1` in the image triangles.
+//!
+//! **Evaluation** ([`eval`]): geodesic errors `d_1(T_21(y), x*) / √area(S1)` of ground-truth
+//! pairs (Kim et al. 2011), their mean and cumulative curve, the symmetry-tolerant variant,
+//! coverage and continuity, with distances from the needed sources only (exact or heat method,
+//! stated in the result), and ground truth read from the benchmark formats.
 //!
 //! # Example: a mesh matched to itself
 //!
@@ -82,17 +100,19 @@
 //!
 //! # Current limitations
 //!
-//! Of issue 4, not yet here:
-//! * barycentric (precise) point maps and the vertex-to-triangle conversion (Ezuz & Ben-Chen
-//!   2017);
-//! * descriptor-commutativity operators (Nogneng & Ovsjanikov 2017), the orientation-preserving /
-//!   -reversing term (Ren et al. 2018), the resolvent Laplacian mask, and the general quadratic
-//!   solve (one SPD system or CG) they need; [`fit`] covers descriptor preservation +
-//!   Laplacian commutativity only;
-//! * the sub-sampled fast ZoomOut with farthest-point sampling (the sub-sampled conversion
-//!   [`p2p_to_fmap_lstsq`] exists); ZoomOut needs a square initial map;
-//! * evaluation (geodesic error, curves, coverage, continuity), ground-truth handling beyond
-//!   [`PointMap`], and the `opsurf match` / `opsurf eval` commands.
+//! * Exact geodesic evaluation costs about 0.1 s per distinct ground-truth source on a
+//!   5k-vertex TOSCA mesh here (a full `.vts` evaluation is minutes); the heat method is about
+//!   15× faster and within 1% of the exact mean error there. Errors of precise (barycentric)
+//!   maps interpolate the distance field of the true image linearly in the image triangle.
+//! * The precise conversion searches the triangles around the 8 nearest vertices only (see
+//!   [`fmap_to_p2p_precise`]): exact in practice, not guaranteed.
+//! * The dense general solve needs `(k1 k2)²` memory (3600² doubles = 100 MB at the default
+//!   limit); beyond it CG costs `O(p k³)` per iteration, so use `operator_stride` to thin the
+//!   operator terms for large k and many descriptors.
+//! * Orientation operators use the unnormalised descriptor gradients (pyFM's default); the
+//!   weights are absolute (no automatic rescaling of the orientation term as in pyFM/BCICP).
+//! * No BCICP, no bijective/orthogonality terms (not quadratic), no `opsurf match` here (the
+//!   CLI crate has it).
 //!
 //! Nearest neighbours are exact brute force, `O(n1 n2 k)`: measured side by side with pyFM
 //! (one thread each) it is about 3× faster at 5k vertices but only on par with pyFM's kd-tree

@@ -203,7 +203,15 @@ pub struct PreciseInfo {
 
 /// The precise point map `T_21` (vertices of shape 2 → points of shape 1) of `C_12` (k2 × k1):
 /// for each vertex y, the closest point to `emb2(y)` over the embedded triangles of `mesh1`
-/// incident to the nearest vertices (module docs).
+/// incident to the nearest vertices.
+///
+/// The embeddings are those of [`P2pMethod`] (standard `emb1 = Φ1 C_12ᵀ`, `emb2 = Φ2`;
+/// adjoint `emb1 = Φ1`, `emb2 = Φ2 C_12`, Ezuz & Ben-Chen's `Π_21 Φ1 ≈ Φ2 C_12`), linear inside
+/// each triangle. The triangles searched are those incident to the `n_candidates` nearest
+/// vertices of `emb2(y)`; the nearest vertex is among them, so the residual never exceeds the
+/// vertex map's, and it is the exact minimiser over the surface whenever the minimising
+/// triangle touches one of those vertices. The closest point of each embedded triangle is
+/// exact (interior, edge or vertex). Parallel over vertices of shape 2; deterministic.
 ///
 /// # Errors
 /// [`Error::ShapeMismatch`] when `mesh1` does not have the vertices of `basis1`,

@@ -4,9 +4,9 @@
 
 use opsurf_fmap::eval::{
     GeodesicMethod, GroundTruth, SurfaceDistances, continuity, coverage, geodesic_errors,
-    geodesic_errors_symmetric, map_geodesic_errors, vertex_areas,
+    geodesic_errors_symmetric, map_geodesic_errors, precise_map_geodesic_errors, vertex_areas,
 };
-use opsurf_fmap::{Error, PointMap};
+use opsurf_fmap::{Error, PointMap, PrecisePointMap};
 use opsurf_mesh_io::TriMesh;
 use opsurf_mesh_io::generate::{grid, icosphere};
 use opsurf_spectral::geodesic::HeatOptions;
@@ -311,4 +311,28 @@ fn tosca_cat_remeshed_ground_truth_and_its_mirror() {
     // Most rows of the mirrored ground truth are farther than 2% of √area from the truth.
     let curve = e_exact.curve(&[0.02]);
     assert!(curve.fractions[0] < 0.2, "{:?}", curve);
+}
+
+#[test]
+fn precise_map_errors_interpolate_the_distance_field() {
+    // On the flat grid, the midpoint of the edge from node (3, 2) to (4, 2) is at distance
+    // 0.45 from node (8, 2).
+    let (mesh, nx, _) = flat();
+    let d = SurfaceDistances::exact(&mesh).unwrap();
+    let n = mesh.n_vertices();
+    // Every vertex maps to the midpoint of the horizontal edge (3, 2)–(4, 2); truth: node (8, 2).
+    let (a, b, c) = (grid_index(nx, 3, 2), grid_index(nx, 4, 2), grid_index(nx, 4, 3));
+    let map = PrecisePointMap::new(vec![[a, b, c]; n], vec![[0.5, 0.5, 0.0]; n], n).unwrap();
+    let truth = vec![grid_index(nx, 8, 2); n];
+    let gt = GroundTruth::new((0..n as u32).collect(), truth, n, n).unwrap();
+    let e = precise_map_geodesic_errors(&map, &gt, &d).unwrap();
+    // Along a straight line the distance field is linear: exactly 0.45 / √2.
+    assert!((e.mean - 0.45 / 2f64.sqrt()).abs() < 1e-12, "{}", e.mean);
+    assert_eq!(e.query.n_sources, 1);
+    // A precise map made from a vertex map has the vertex map's errors.
+    let T = PointMap::new((0..n as u32).rev().collect(), n).unwrap();
+    let gt = GroundTruth::identity(n).unwrap();
+    let e1 = map_geodesic_errors(&T, &gt, &d, None).unwrap();
+    let e2 = precise_map_geodesic_errors(&PrecisePointMap::from_point_map(&T), &gt, &d).unwrap();
+    assert_eq!(e1.errors, e2.errors);
 }

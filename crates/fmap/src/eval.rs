@@ -377,7 +377,7 @@ impl GroundTruth {
     /// point): `path2` indexes shape 2 and `path1` shape 1.
     ///
     /// # Errors
-    /// [`Error::Io`] for unreadable or malformed files (naming the line), then as
+    /// [`Error::GroundTruthFile`] for unreadable or malformed files (naming the line), then as
     /// [`GroundTruth::new`].
     pub fn read_vts(path2: impl AsRef<Path>, path1: impl AsRef<Path>, n2: usize, n1: usize) -> Result<Self> {
         let v2 = opsurf_mesh_io::corres::read_vts(path2).map_err(file_error)?;
@@ -389,7 +389,7 @@ impl GroundTruth {
     /// `lion2cat.txt` read with the lion as shape 2).
     ///
     /// # Errors
-    /// [`Error::Io`], then [`Error::CorrespondenceLength`] when the file does not have `n2`
+    /// [`Error::GroundTruthFile`], then [`Error::CorrespondenceLength`] when the file does not have `n2`
     /// lines, [`Error::VertexOutOfRange`].
     pub fn read_dense_map_21(path: impl AsRef<Path>, n2: usize, n1: usize) -> Result<Self> {
         let map = opsurf_mesh_io::corres::read_dense_map(path).map_err(file_error)?;

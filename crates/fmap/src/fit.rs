@@ -144,8 +144,14 @@ pub struct FitConfig {
     /// finite and non-negative.
     pub descriptor_commutativity_weight: f64,
     /// `w_o`, the orientation weight (default 0, off). Needs the meshes ([`fit_with_meshes`]).
-    /// Must be finite and non-negative.
+    /// Must be finite and non-negative. Relative by default (see `orientation_relative`).
     pub orientation_weight: f64,
+    /// When true (default), the orientation weight is relative, as in pyFM and BCICP: the
+    /// weight used is `w_o · E_rest(I) / E_o(I)`, the sum of the other weighted terms over the
+    /// unweighted orientation term, both at `C = I` (first entry fixed), so `w_o = 1` makes the
+    /// orientation term as large as all others at the identity (BCICP uses 0.1). When false,
+    /// `w_o` is used as is.
+    pub orientation_relative: bool,
     /// Which maps the orientation term favours (default preserving).
     pub orientation: Orientation,
     /// The Laplacian mask (default squared difference).
@@ -189,6 +195,7 @@ impl Default for FitConfig {
             normalize_descriptors: true,
             descriptor_commutativity_weight: 0.0,
             orientation_weight: 0.0,
+            orientation_relative: true,
             orientation: Orientation::Preserving,
             laplacian_mask: LaplacianMask::SquaredDifference,
             operator_stride: 1,
@@ -229,6 +236,9 @@ pub struct FitInfo {
     pub cg_iterations: Vec<CgIteration>,
     /// CG only: whether the residual reached `cg_tolerance` (true for the direct solvers).
     pub converged: bool,
+    /// The absolute orientation weight used (`orientation_weight`, rescaled when
+    /// `orientation_relative`; 0 when off).
+    pub orientation_weight_used: f64,
 }
 
 /// The functional map `C_12` (k2 × k1, shape 1 → shape 2 for functions) that minimises the
@@ -580,8 +590,30 @@ fn fit_impl(
                 Orientation::Preserving => 1.0,
                 Orientation::Reversing => -1.0,
             };
-            let w = config.orientation_weight;
-            ops.extend(O1.into_iter().zip(O2).map(|(Y, X)| (Y, X * sign, w, OpKind::Orientation)));
+            ops.extend(O1.into_iter().zip(O2).map(|(Y, X)| (Y, X * sign, 1.0, OpKind::Orientation)));
+        }
+    }
+    // The orientation weight, absolute or relative to the other terms at C = I.
+    let mut orientation_weight_used = config.orientation_weight;
+    if config.orientation_weight > 0.0 && config.orientation_relative {
+        let mut I = Mat::<f64>::identity(k2, k1);
+        I[(0, 0)] = first_entry;
+        let (d, l, _) = energies(I.as_ref(), P1.as_ref(), P2.as_ref(), mask.as_ref(), w_d, w_l, 0.0);
+        let (mut other, mut orient) = (d + l, 0.0);
+        for (Y, X, w, kind) in &ops {
+            let e = operator_energy(I.as_ref(), Y.as_ref(), X.as_ref());
+            match kind {
+                OpKind::Commutativity => other += w * e,
+                OpKind::Orientation => orient += e,
+            }
+        }
+        if orient > 0.0 && other > 0.0 {
+            orientation_weight_used = config.orientation_weight * other / orient;
+        }
+    }
+    for op in &mut ops {
+        if op.3 == OpKind::Orientation {
+            op.2 = orientation_weight_used;
         }
     }
     let q = Quadratic::new(w_d, w_l, eps, P1.as_ref(), mask.clone(), ops);
@@ -641,8 +673,17 @@ fn fit_impl(
         solver,
         cg_iterations,
         converged,
+        orientation_weight_used,
     };
     Ok((FunctionalMap::new(C)?, info))
+}
+
+/// `½ ‖C Y − X C‖²_F`.
+fn operator_energy(C: MatRef<'_, f64>, Y: MatRef<'_, f64>, X: MatRef<'_, f64>) -> f64 {
+    let mut R = Mat::<f64>::zeros(C.nrows(), C.ncols());
+    matmul(R.as_mut(), Accum::Replace, C, Y, 1.0, Par::Seq);
+    matmul(R.as_mut(), Accum::Add, X, C, -1.0, Par::Seq);
+    0.5 * R.squared_norm_l2()
 }
 
 /// The per-row closed form (module docs): k2 SPD systems of size k1 − 1, in parallel.

@@ -323,6 +323,13 @@ fn dense_and_cg_agree_with_operator_terms_and_minimise_the_energy() {
     let last = info_cg.cg_iterations.last().unwrap().energy;
     assert!((last - e_star).abs() < 1e-8 * e_star, "CG energy {last} vs dense {e_star}");
     assert!(info_d.descriptor_commutativity_energy > 0.0 && info_d.orientation_energy > 0.0);
+    // The relative orientation weight makes the orientation term equal to the others at C = I
+    // (w_o = 1 here would; 0.3 gives 0.3 of them); the absolute one is used as given.
+    assert!(info_d.orientation_weight_used > 0.0);
+    let absolute = FitConfig { orientation_relative: false, solver: FitSolver::Dense, ..base };
+    let (_, info_abs) =
+        fit_with_meshes(&b1, &b2, &mesh1, &mesh2, F1.as_ref(), F2.as_ref(), &absolute).unwrap();
+    assert_eq!(info_abs.orientation_weight_used, 0.3);
     // The first column stays fixed.
     assert!(C_d.C_12()[(1, 0)] == 0.0 && C_d.C_12()[(0, 0)] != 0.0);
 }

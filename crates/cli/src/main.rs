@@ -8,7 +8,8 @@
 //! * `opsurf descriptors MESH --kind hks|wks [-k K] [-n N] --out FILE.npy` writes HKS or WKS;
 //! * `opsurf geodesic MESH --source I [--out FILE.npy] [--colored FILE.ply]` computes
 //!   geodesic distances by the heat method;
-//! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh.
+//! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh;
+//! * `opsurf render MESH --out FILE.png [--field FILE.npy]` draws a PNG picture of a mesh.
 //!
 //! Errors are printed to stderr as `error: …` and the exit status is 1.
 //! Messages about progress go to stderr (silenced by `--quiet`); results go to stdout or files.
@@ -19,6 +20,7 @@ mod generate;
 mod geodesic;
 mod info;
 mod progress;
+mod render;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -47,6 +49,8 @@ enum Command {
     Geodesic(geodesic::GeodesicArgs),
     /// Write an analytic mesh (icosphere, torus, grid); the format follows the extension.
     Generate(generate::GenerateArgs),
+    /// Draw a mesh to PNG, coloured by position or by a per-vertex scalar field (.npy).
+    Render(render::RenderArgs),
 }
 
 fn main() -> ExitCode {
@@ -64,6 +68,7 @@ fn main() -> ExitCode {
         Command::Descriptors(args) => descriptors::run(args, cli.quiet),
         Command::Geodesic(args) => geodesic::run(args, cli.quiet),
         Command::Generate(args) => generate::run(args, cli.quiet),
+        Command::Render(args) => render::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -318,3 +318,32 @@ fn descriptors_and_geodesics_on_the_unit_sphere() {
     assert_eq!(out.status.code(), Some(1));
     assert!(stderr(&out).contains("must end in .npy"), "{}", stderr(&out));
 }
+
+#[test]
+fn render_writes_a_png_and_rejects_mismatched_fields() {
+    let dir = scratch("render");
+    let torus = repo("data/meshes/torus.off");
+    let png = dir.join("torus.png");
+    let out = opsurf(&["render", &torus, "--out", png.to_str().expect("path"), "--size", "96", "--up", "z"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let bytes = std::fs::read(&png).expect("PNG written");
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    // IHDR holds the requested size.
+    assert_eq!(u32::from_be_bytes(bytes[16..20].try_into().expect("4 bytes")), 96);
+    // A field of the wrong length is an error naming both counts, and no picture is written.
+    let field = dir.join("short.npy");
+    opsurf_mesh_io::npy::write_npy(&field, &opsurf_mesh_io::npy::NpyArray::vector(vec![1.0, 2.0]))
+        .expect("npy written");
+    let bad = dir.join("bad.png");
+    let out = opsurf(&[
+        "render",
+        &torus,
+        "--field",
+        field.to_str().expect("path"),
+        "--out",
+        bad.to_str().expect("path"),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(stderr(&out).contains("2 rows, but the mesh has"), "{}", stderr(&out));
+    assert!(!bad.exists());
+}

@@ -8,16 +8,22 @@
 //! * `opsurf descriptors MESH --kind hks|wks [-k K] [-n N] --out FILE.npy` writes HKS or WKS;
 //! * `opsurf geodesic MESH --source I [--out FILE.npy] [--colored FILE.ply]` computes
 //!   geodesic distances by the heat method;
-//! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh.
+//! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh;
+//! * `opsurf match SOURCE TARGET --out DIR [--k K] [--gt …]` computes a dense correspondence
+//!   (functional maps: WKS fit, ZoomOut) and writes the map, the functional map, a report and
+//!   coloured meshes to DIR;
+//! * `opsurf eval MAP --source S --target T --gt GT` computes the geodesic error of a map.
 //!
 //! Errors are printed to stderr as `error: …` and the exit status is 1.
 //! Messages about progress go to stderr (silenced by `--quiet`); results go to stdout or files.
 
 mod basis;
 mod descriptors;
+mod eval;
 mod generate;
 mod geodesic;
 mod info;
+mod match_cmd;
 mod progress;
 
 use clap::{Parser, Subcommand};
@@ -47,6 +53,11 @@ enum Command {
     Geodesic(geodesic::GeodesicArgs),
     /// Write an analytic mesh (icosphere, torus, grid); the format follows the extension.
     Generate(generate::GenerateArgs),
+    /// Match SOURCE to TARGET (functional maps + ZoomOut) and write the maps, a report and
+    /// coloured meshes to a directory.
+    Match(match_cmd::MatchArgs),
+    /// Geodesic error of a SOURCE → TARGET vertex map against ground truth.
+    Eval(eval::EvalArgs),
 }
 
 fn main() -> ExitCode {
@@ -64,6 +75,8 @@ fn main() -> ExitCode {
         Command::Descriptors(args) => descriptors::run(args, cli.quiet),
         Command::Geodesic(args) => geodesic::run(args, cli.quiet),
         Command::Generate(args) => generate::run(args, cli.quiet),
+        Command::Match(args) => match_cmd::run(args, cli.quiet),
+        Command::Eval(args) => eval::run(args, cli.quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -103,12 +103,17 @@ mod convert;
 mod error;
 mod fit;
 pub mod nn;
+mod pipeline;
 mod refine;
 mod types;
 
 pub use convert::{P2pMethod, fmap_to_p2p, p2p_to_fmap, p2p_to_fmap_lstsq};
 pub use error::{Error, Result};
 pub use fit::{FitConfig, FitInfo, fit};
+pub use pipeline::{
+    Event, MatchResult, NoProgress, PipelineConfig, PipelineInfo, Progress, Stage, StageTimings, match_shapes,
+    reverse_point_map,
+};
 pub use refine::{
     IcpConfig, IcpInfo, IcpIteration, ZoomOutConfig, ZoomOutInfo, ZoomOutIteration, icp, zoomout,
 };

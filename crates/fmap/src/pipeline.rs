@@ -1,0 +1,415 @@
+//! The whole matching job in one call: Laplace–Beltrami bases, WKS descriptors, the estimated
+//! functional map, optional ICP, ZoomOut, and the final point maps ([`match_shapes`]).
+//!
+//! Direction convention (spec part 1 §1.1), as everywhere in this crate: the result's point
+//! map `T_21` sends every vertex of **shape 2** to a vertex of **shape 1**, and its functional map
+//! `C_12` (k2 × k1) transfers functions from shape 1 to shape 2. To obtain, for every vertex of a
+//! SOURCE mesh, its TARGET vertex (the file `map.txt` of `opsurf match`), pass the TARGET as
+//! shape 1 and the SOURCE as shape 2: `T_21` is then the SOURCE → TARGET vertex map.
+//!
+//! # Stages
+//!
+//! 1. **bases**: the `k_basis` smallest eigenpairs of `W φ = λ A φ` on both shapes
+//!    ([`opsurf_spectral::laplacian_basis`], the two shapes solved concurrently);
+//! 2. **descriptors**: pyFM's WKS (`mesh_WKS`: [`WksSampling::PyFm`] energies, divided by the band
+//!    sums) from the first `descriptor_k` eigenpairs, every `descriptor_step`-th column kept,
+//!    then A-normalised;
+//! 3. **fit**: descriptor preservation + Laplacian commutativity at `k_fit × k_fit`, solved
+//!    exactly ([`crate::fit`]);
+//! 4. **icp** (optional, off by default): orthogonal ICP at the size of the fit ([`crate::icp`]);
+//! 5. **zoomout** (on by default): from the leading `k0 × k0` block of the fitted (or ICP) map
+//!    up to `k_max × k_max` ([`crate::zoomout`]);
+//! 6. **point maps**: `T_21` of every stage and, when asked, the reverse map `T_12`
+//!    (every vertex of shape 1 → a vertex of shape 2) by nearest neighbours of `Φ1(x)` among the
+//!    rows of `Φ2 C_12` (the push-forward of deltas, exact for orthonormal `C_12`).
+//!
+//! The library never prints: each stage start and end is reported to the [`Progress`] callback,
+//! and timings and energies are returned in [`PipelineInfo`].
+
+use std::time::Instant;
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, get_global_parallelism};
+use opsurf_fem_operators::{MassKind, mass};
+use opsurf_mesh_io::TriMesh;
+use opsurf_spectral::descriptors::{WksSampling, wks_auto};
+use opsurf_spectral::{Basis, EigsInfo, EigsOptions, laplacian_basis};
+
+use crate::nn::nearest_neighbors;
+use crate::{
+    Error, FitConfig, FitInfo, FunctionalMap, IcpConfig, IcpInfo, P2pMethod, PointMap, Result, ShapeBasis,
+    ZoomOutConfig, ZoomOutInfo, fit, icp, zoomout,
+};
+
+/// The stages of [`match_shapes`], in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum Stage {
+    /// Laplace–Beltrami bases of both shapes.
+    Bases,
+    /// WKS descriptors of both shapes.
+    Descriptors,
+    /// The estimated functional map.
+    Fit,
+    /// Conversion of the fitted map to a point map.
+    InitialPointMap,
+    /// ICP refinement.
+    Icp,
+    /// ZoomOut refinement (it ends with its own point map).
+    ZoomOut,
+    /// The reverse point map `T_12`.
+    ReversePointMap,
+}
+
+impl Stage {
+    /// A short lower-case name (`"bases"`, `"zoomout"`, ...), as used in reports.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Bases => "bases",
+            Self::Descriptors => "descriptors",
+            Self::Fit => "fit",
+            Self::InitialPointMap => "initial_point_map",
+            Self::Icp => "icp",
+            Self::ZoomOut => "zoomout",
+            Self::ReversePointMap => "reverse_point_map",
+        }
+    }
+}
+
+/// A progress event of [`match_shapes`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Event {
+    /// A stage starts.
+    Started(Stage),
+    /// A stage ended after `seconds` of wall time.
+    Finished {
+        /// The stage.
+        stage: Stage,
+        /// Its wall time.
+        seconds: f64,
+    },
+}
+
+/// Receives the progress of [`match_shapes`] (called on the calling thread, between stages).
+pub trait Progress {
+    /// Called at the start and end of every stage that runs.
+    fn event(&mut self, event: Event);
+}
+
+/// A [`Progress`] that ignores every event.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoProgress;
+
+impl Progress for NoProgress {
+    fn event(&mut self, _event: Event) {}
+}
+
+impl<F: FnMut(Event)> Progress for F {
+    fn event(&mut self, event: Event) {
+        self(event);
+    }
+}
+
+/// Settings of [`match_shapes`]. The defaults follow pyFM 1.3.1's `FunctionalMapping`
+/// (`preprocess(n_descr = 100, descr_type = "WKS")`, `fit(w_descr = 0.1, w_lap = 1e-3)` with
+/// the squared-difference Laplacian mask) and ZoomOut 50 → 100, so that both can be run with
+/// the same settings.
+#[derive(Clone, Debug)]
+pub struct PipelineConfig {
+    /// Eigenpairs computed per shape (default 100); at least `k_fit`, `descriptor_k` and the
+    /// ZoomOut `k_max`.
+    pub k_basis: usize,
+    /// The mass matrix of the bases (default lumped, as pyFM).
+    pub mass: MassKind,
+    /// Eigensolver options (default [`EigsOptions::default`]).
+    pub eigs: EigsOptions,
+    /// Number of WKS energies (default 100, pyFM's `n_descr`).
+    pub n_descriptors: usize,
+    /// Eigenpairs used by the WKS (default 100; pyFM's `k_descr` is 128 with 200 computed).
+    pub descriptor_k: usize,
+    /// Keep every `descriptor_step`-th WKS column (default 1, pyFM's `subsample_step`).
+    pub descriptor_step: usize,
+    /// The estimation; its `k1 = k2` is the fit size `k_fit` (default 50 × 50, w_d = 0.1,
+    /// w_l = 1e-3).
+    pub fit: FitConfig,
+    /// ICP after the fit (default `None`: off, as ZoomOut starts from the fit).
+    pub icp: Option<IcpConfig>,
+    /// ZoomOut after the fit / ICP (default `Some`, 50 → 100 in steps of 5: pyFM's
+    /// `zoomout_refine(nit = 10, step = 5)`). `None` keeps the fitted map.
+    pub zoomout: Option<ZoomOutConfig>,
+    /// The size `k0` of the leading block of the fitted map ZoomOut starts from (default
+    /// `None`: the whole fitted map, `k0 = k_fit`).
+    pub zoomout_k0: Option<usize>,
+    /// The conversion of the fitted map to its point map (default standard).
+    pub p2p_method: P2pMethod,
+    /// Also compute the reverse point map `T_12` of the final map (default `false`).
+    pub reverse_map: bool,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        Self {
+            k_basis: 100,
+            mass: MassKind::Lumped,
+            eigs: EigsOptions::default(),
+            n_descriptors: 100,
+            descriptor_k: 100,
+            descriptor_step: 1,
+            fit: FitConfig::default(),
+            icp: None,
+            zoomout: Some(ZoomOutConfig { k_max: 100, step: 5, method: P2pMethod::Standard }),
+            zoomout_k0: None,
+            p2p_method: P2pMethod::Standard,
+            reverse_map: false,
+        }
+    }
+}
+
+/// Wall time of every stage that ran, in seconds (0 for a stage that did not run).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimings {
+    /// Both bases (run concurrently; operator assembly included).
+    pub bases: f64,
+    /// Both descriptor sets.
+    pub descriptors: f64,
+    /// The estimation.
+    pub fit: f64,
+    /// The point map of the fitted map.
+    pub initial_point_map: f64,
+    /// ICP (its final point map included).
+    pub icp: f64,
+    /// ZoomOut (its final point map included).
+    pub zoomout: f64,
+    /// The reverse map `T_12`.
+    pub reverse_point_map: f64,
+    /// Everything.
+    pub total: f64,
+}
+
+/// What [`match_shapes`] did: per-stage timings, solver reports and energies.
+#[derive(Clone, Debug)]
+pub struct PipelineInfo {
+    /// Wall time of each stage.
+    pub timings: StageTimings,
+    /// The eigensolver reports of shape 1 and shape 2.
+    pub eigs: [EigsInfo; 2],
+    /// Number of descriptors p used in the fit.
+    pub n_descriptors: usize,
+    /// The estimation report (energies at the solution).
+    pub fit: FitInfo,
+    /// The ICP report, when ICP ran.
+    pub icp: Option<IcpInfo>,
+    /// The ZoomOut report, when ZoomOut ran.
+    pub zoomout: Option<ZoomOutInfo>,
+    /// Mean squared spectral-embedding distance of the initial point map (the fit's NN energy).
+    pub initial_nn_energy: f64,
+}
+
+/// The maps produced by [`match_shapes`], each in the crate's direction convention
+/// (`T_21`: vertices of shape 2 → vertices of shape 1; `C_12`: functions on 1 → functions on 2).
+#[derive(Clone, Debug)]
+pub struct MatchResult {
+    /// The Laplace–Beltrami basis of shape 1 (`k_basis` functions).
+    pub basis1: Basis,
+    /// The Laplace–Beltrami basis of shape 2.
+    pub basis2: Basis,
+    /// The fitted map (`k_fit × k_fit`).
+    pub C_12_fit: FunctionalMap,
+    /// Its point map.
+    pub T_21_fit: PointMap,
+    /// The ICP map and point map, when ICP ran.
+    pub icp: Option<(FunctionalMap, PointMap)>,
+    /// The final functional map (ZoomOut's `k_max × k_max`, else ICP's, else the fit).
+    pub C_12: FunctionalMap,
+    /// The final point map `T_21` (length n2, values in shape 1).
+    pub T_21: PointMap,
+    /// The reverse map `T_12` of the final map (length n1, values in shape 2), when asked.
+    /// Stored as a [`PointMap`] whose "shape 2" is shape 1 and whose codomain is shape 2.
+    pub T_12: Option<PointMap>,
+    /// Timings and energies.
+    pub info: PipelineInfo,
+}
+
+/// Runs the whole matching job between `mesh1` (shape 1) and `mesh2` (shape 2); see the
+/// module docs for the stages and the direction convention.
+///
+/// # Errors
+/// [`Error::InvalidParameter`] for sizes that do not fit together (`k_fit`, `descriptor_k`,
+/// `zoomout_k0` or `k_max` above `k_basis`, `descriptor_step = 0`, no descriptor left);
+/// [`Error::Descriptor`] for eigensolver or descriptor failures (degenerate meshes, `k_basis`
+/// not below the number of vertices); the errors of [`crate::fit`], [`crate::icp`] and
+/// [`crate::zoomout`].
+pub fn match_shapes(
+    mesh1: &TriMesh,
+    mesh2: &TriMesh,
+    config: &PipelineConfig,
+    progress: &mut dyn Progress,
+) -> Result<MatchResult> {
+    check_config(config)?;
+    let t_total = Instant::now();
+    let mut timings = StageTimings::default();
+
+    progress.event(Event::Started(Stage::Bases));
+    let t = Instant::now();
+    let (r1, r2) = rayon::join(
+        || laplacian_basis(mesh1, config.k_basis, config.mass, &config.eigs),
+        || laplacian_basis(mesh2, config.k_basis, config.mass, &config.eigs),
+    );
+    let ((basis1, eigs1), (basis2, eigs2)) = (r1?, r2?);
+    let (A1, A2) = rayon::join(|| mass(mesh1, config.mass), || mass(mesh2, config.mass));
+    timings.bases = finish(progress, Stage::Bases, t);
+
+    progress.event(Event::Started(Stage::Descriptors));
+    let t = Instant::now();
+    let (F1, F2) = rayon::join(|| descriptors(&basis1, config), || descriptors(&basis2, config));
+    let (F1, F2) = (F1?, F2?);
+    timings.descriptors = finish(progress, Stage::Descriptors, t);
+
+    let b1 = ShapeBasis::from_basis(&basis1, A1.as_ref())?;
+    let b2 = ShapeBasis::from_basis(&basis2, A2.as_ref())?;
+
+    progress.event(Event::Started(Stage::Fit));
+    let t = Instant::now();
+    let (C_fit, fit_info) = fit(&b1, &b2, F1.as_ref(), F2.as_ref(), &config.fit)?;
+    timings.fit = finish(progress, Stage::Fit, t);
+
+    progress.event(Event::Started(Stage::InitialPointMap));
+    let t = Instant::now();
+    let nn = crate::convert::fmap_to_p2p_neighbors(C_fit.C_12(), &b1, &b2, config.p2p_method)?;
+    let initial_nn_energy = mean(&nn.sq_dist);
+    let T_fit = PointMap::new(nn.index, b1.n_vertices())?;
+    timings.initial_point_map = finish(progress, Stage::InitialPointMap, t);
+
+    let mut C = C_fit.clone();
+    let mut T = T_fit.clone();
+    let mut icp_out = None;
+    let mut icp_info = None;
+    if let Some(icp_config) = &config.icp {
+        progress.event(Event::Started(Stage::Icp));
+        let t = Instant::now();
+        let (C_icp, T_icp, info) = icp(&C, &b1, &b2, icp_config)?;
+        timings.icp = finish(progress, Stage::Icp, t);
+        C = C_icp.clone();
+        T = T_icp.clone();
+        icp_out = Some((C_icp, T_icp));
+        icp_info = Some(info);
+    }
+
+    let mut zoomout_info = None;
+    if let Some(zo) = &config.zoomout {
+        progress.event(Event::Started(Stage::ZoomOut));
+        let t = Instant::now();
+        let k0 = config.zoomout_k0.unwrap_or(C.k1().min(C.k2()));
+        let start = C.truncated(k0, k0)?;
+        let (C_zo, T_zo, info) = zoomout(&start, &b1, &b2, zo)?;
+        timings.zoomout = finish(progress, Stage::ZoomOut, t);
+        C = C_zo;
+        T = T_zo;
+        zoomout_info = Some(info);
+    }
+
+    let T_12 = if config.reverse_map {
+        progress.event(Event::Started(Stage::ReversePointMap));
+        let t = Instant::now();
+        let map = reverse_point_map(&C, &b1, &b2)?;
+        timings.reverse_point_map = finish(progress, Stage::ReversePointMap, t);
+        Some(map)
+    } else {
+        None
+    };
+    timings.total = t_total.elapsed().as_secs_f64();
+
+    let info = PipelineInfo {
+        timings,
+        eigs: [eigs1, eigs2],
+        n_descriptors: F1.ncols(),
+        fit: fit_info,
+        icp: icp_info,
+        zoomout: zoomout_info,
+        initial_nn_energy,
+    };
+    drop((b1, b2));
+    Ok(MatchResult {
+        basis1,
+        basis2,
+        C_12_fit: C_fit,
+        T_21_fit: T_fit,
+        icp: icp_out,
+        C_12: C,
+        T_21: T,
+        T_12,
+        info,
+    })
+}
+
+/// The reverse point map `T_12` (every vertex x of shape 1 → a vertex of shape 2) of `C_12`
+/// (k2 × k1): `T_12(x) = argmin_y ‖Φ2(y) C_12 − Φ1(x)‖` over the first k2 / k1 functions, the
+/// nearest push-forward of a delta. For orthonormal `C_12` this is the standard conversion of
+/// the inverse map `C_21 = C_12ᵀ`. Returned as a [`PointMap`] of length n1 with values `< n2`.
+///
+/// # Errors
+/// [`Error::BasisTooSmall`] when a basis has fewer functions than `C_12` needs.
+pub fn reverse_point_map(C_12: &FunctionalMap, basis1: &ShapeBasis<'_>, basis2: &ShapeBasis<'_>) -> Result<PointMap> {
+    let (k2, k1) = (C_12.k2(), C_12.k1());
+    let Phi1 = basis1.leading(k1, 1)?;
+    let Phi2 = basis2.leading(k2, 2)?;
+    let mut emb2 = Mat::<f64>::zeros(Phi2.nrows(), k1);
+    matmul(emb2.as_mut(), Accum::Replace, Phi2, C_12.C_12(), 1.0, get_global_parallelism());
+    let nn = nearest_neighbors(Phi1, emb2.as_ref())?;
+    PointMap::new(nn.index, basis2.n_vertices())
+}
+
+fn check_config(config: &PipelineConfig) -> Result<()> {
+    let k_fit = config.fit.k1.max(config.fit.k2);
+    let invalid = |name: &'static str, value: usize, expected: &'static str| {
+        Err(Error::InvalidParameter { name, value: value as f64, expected })
+    };
+    if config.k_basis < 2 {
+        return invalid("k_basis", config.k_basis, "at least 2 eigenpairs");
+    }
+    if k_fit > config.k_basis {
+        return invalid("fit.k1 / fit.k2", k_fit, "at most k_basis");
+    }
+    if config.fit.k1 != config.fit.k2 && config.zoomout.is_some() {
+        return invalid("fit.k1", config.fit.k1, "equal to fit.k2 when ZoomOut runs (a square map)");
+    }
+    if config.descriptor_k < 2 || config.descriptor_k > config.k_basis {
+        return invalid("descriptor_k", config.descriptor_k, "between 2 and k_basis");
+    }
+    if config.descriptor_step == 0 {
+        return invalid("descriptor_step", 0, "at least 1");
+    }
+    if config.n_descriptors == 0 {
+        return invalid("n_descriptors", 0, "at least 1");
+    }
+    if let Some(zo) = &config.zoomout {
+        if zo.k_max > config.k_basis {
+            return invalid("zoomout.k_max", zo.k_max, "at most k_basis");
+        }
+        if let Some(k0) = config.zoomout_k0
+            && (k0 == 0 || k0 > k_fit || k0 > zo.k_max)
+        {
+            return invalid("zoomout_k0", k0, "between 1 and min(k_fit, k_max)");
+        }
+    }
+    Ok(())
+}
+
+/// pyFM's `mesh_WKS(num_E, k = descriptor_k)`, every `descriptor_step`-th column.
+fn descriptors(basis: &Basis, config: &PipelineConfig) -> Result<Mat<f64>> {
+    let k = config.descriptor_k;
+    let D = wks_auto(&basis.Lambda[..k], basis.Phi.as_ref().subcols(0, k), config.n_descriptors, WksSampling::PyFm)?;
+    let cols: Vec<usize> = (0..D.ncols()).step_by(config.descriptor_step).collect();
+    Ok(Mat::from_fn(D.nrows(), cols.len(), |i, j| D[(i, cols[j])]))
+}
+
+fn finish(progress: &mut dyn Progress, stage: Stage, t: Instant) -> f64 {
+    let seconds = t.elapsed().as_secs_f64();
+    progress.event(Event::Finished { stage, seconds });
+    seconds
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 }
+}

@@ -1,0 +1,291 @@
+//! The matching pipeline end to end ([`opsurf_fmap::match_shapes`] and `opsurf match`):
+//!
+//! * a mesh matched to itself gives `C_12 = I` (up to the solver) and the identity point map;
+//! * a mesh matched to a randomly permuted, rigidly moved copy gives `C_12 ≈ diag(±1)` (a
+//!   generic mesh has a simple spectrum, so eigenvectors agree up to sign) and exactly the
+//!   permutation as point map, in both directions;
+//! * `opsurf match` writes every promised file, with the documented directions.
+
+use faer::Mat;
+use opsurf_fmap::{
+    FitConfig, MatchResult, NoProgress, PipelineConfig, Stage, ZoomOutConfig, match_shapes,
+};
+use opsurf_mesh_io::TriMesh;
+use opsurf_mesh_io::generate::perturbed_icosphere;
+use std::path::PathBuf;
+use std::process::Command;
+
+/// Small sizes so that the test runs in well under a second per pipeline (dense eigensolver).
+fn config() -> PipelineConfig {
+    PipelineConfig {
+        k_basis: 30,
+        descriptor_k: 30,
+        n_descriptors: 50,
+        fit: FitConfig { k1: 20, k2: 20, ..FitConfig::default() },
+        zoomout: Some(ZoomOutConfig { k_max: 30, step: 5, ..ZoomOutConfig::default() }),
+        reverse_map: true,
+        ..PipelineConfig::default()
+    }
+}
+
+fn mesh() -> TriMesh {
+    perturbed_icosphere(3, 0.2, 7) // 642 vertices, generic
+}
+
+/// `max |C − diag(s)|` where `s_i = sign(C_ii)`, and the smallest `|C_ii|`.
+fn distance_to_signed_identity(C: faer::MatRef<'_, f64>) -> (f64, f64) {
+    let mut worst = 0.0_f64;
+    let mut min_diag = f64::INFINITY;
+    for j in 0..C.ncols() {
+        for i in 0..C.nrows() {
+            let target = if i == j { C[(i, i)].signum() } else { 0.0 };
+            worst = worst.max((C[(i, j)] - target).abs());
+        }
+        min_diag = min_diag.min(C[(j, j)].abs());
+    }
+    (worst, min_diag)
+}
+
+/// A deterministic pseudo-random permutation of 0..n (a xorshift Fisher–Yates shuffle).
+fn permutation(n: usize, seed: u64) -> Vec<u32> {
+    let mut p: Vec<u32> = (0..n as u32).collect();
+    let mut s = seed;
+    for i in (1..n).rev() {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        let j = (s % (i as u64 + 1)) as usize;
+        p.swap(i, j);
+    }
+    p
+}
+
+/// The copy of `mesh` whose vertex `i` is vertex `perm[i]` of `mesh`, rotated and translated.
+fn permuted_moved_copy(mesh: &TriMesh, perm: &[u32]) -> TriMesh {
+    let mut inverse = vec![0u32; perm.len()];
+    for (i, &p) in perm.iter().enumerate() {
+        inverse[p as usize] = i as u32;
+    }
+    let (c, s) = (0.8_f64.cos(), 0.8_f64.sin());
+    let positions: Vec<[f64; 3]> = perm
+        .iter()
+        .map(|&p| {
+            let [x, y, z] = mesh.positions()[p as usize];
+            // rotation about the axis (1, 1, 0)/√2 composed with one about z, then a shift
+            let (x, y) = (c * x - s * y, s * x + c * y);
+            let (y, z) = (c * y - s * z, s * y + c * z);
+            [x + 3.0, y - 1.0, z + 0.5]
+        })
+        .collect();
+    let faces: Vec<[u32; 3]> = mesh.faces().iter().map(|f| f.map(|v| inverse[v as usize])).collect();
+    TriMesh::new(positions, faces).expect("a valid permuted copy")
+}
+
+fn run(mesh1: &TriMesh, mesh2: &TriMesh) -> MatchResult {
+    let mut stages = Vec::new();
+    let mut progress = |e: opsurf_fmap::Event| stages.push(e);
+    let result = match_shapes(mesh1, mesh2, &config(), &mut progress).expect("the pipeline runs");
+    let started: Vec<Stage> = stages
+        .iter()
+        .filter_map(|e| if let opsurf_fmap::Event::Started(s) = e { Some(*s) } else { None })
+        .collect();
+    assert_eq!(
+        started,
+        [Stage::Bases, Stage::Descriptors, Stage::Fit, Stage::InitialPointMap, Stage::ZoomOut, Stage::ReversePointMap]
+    );
+    result
+}
+
+#[test]
+fn a_mesh_matched_to_itself_gives_the_identity() {
+    let mesh = mesh();
+    let result = run(&mesh, &mesh);
+    let n = mesh.n_vertices();
+    let identity: Vec<u32> = (0..n as u32).collect();
+    assert_eq!(result.T_21_fit.T_21(), identity.as_slice(), "initial map");
+    assert_eq!(result.T_21.T_21(), identity.as_slice(), "final map");
+    assert_eq!(result.T_12.as_ref().expect("reverse map").T_21(), identity.as_slice(), "reverse map");
+    let (fit_off, fit_diag) = distance_to_signed_identity(result.C_12_fit.C_12());
+    // The fit's ridge (1e-10 relative) pulls ill-conditioned descriptor directions slightly
+    // towards 0: measured 5e-6 here.
+    assert!(fit_off < 1e-4 && fit_diag > 0.999, "fitted C is not I: max |C − I| = {fit_off:.3e}");
+    for j in 0..result.C_12_fit.k1() {
+        assert!(result.C_12_fit.C_12()[(j, j)] > 0.0, "C_12 = +I on identical bases");
+    }
+    let (off, _) = distance_to_signed_identity(result.C_12.C_12());
+    assert!(off < 1e-9, "ZoomOut C is not I: {off:.3e}");
+    assert_eq!(result.C_12.k1(), 30);
+    let t = &result.info.timings;
+    assert!(t.total >= t.bases + t.fit && t.bases > 0.0);
+    assert!(result.info.fit.descriptor_energy < 1e-12, "P1 = P2, so C = I has zero energy");
+}
+
+#[test]
+fn a_permuted_rigidly_moved_copy_gives_diag_pm1_and_the_permutation() {
+    let mesh = mesh();
+    let perm = permutation(mesh.n_vertices(), 0x9e3779b97f4a7c15);
+    let copy = permuted_moved_copy(&mesh, &perm);
+    // Shape 1 = the original, shape 2 = the copy: T_21[y] = perm[y].
+    let result = run(&mesh, &copy);
+    assert_eq!(result.T_21.T_21(), perm.as_slice(), "final T_21 is the permutation");
+    assert_eq!(result.T_21_fit.T_21(), perm.as_slice(), "initial T_21 is the permutation");
+    let mut inverse = vec![0u32; perm.len()];
+    for (i, &p) in perm.iter().enumerate() {
+        inverse[p as usize] = i as u32;
+    }
+    assert_eq!(result.T_12.as_ref().expect("reverse map").T_21(), inverse.as_slice(), "T_12 = perm⁻¹");
+    let (off, min_diag) = distance_to_signed_identity(result.C_12.C_12());
+    assert!(off < 1e-6 && min_diag > 0.999_999, "C_12 is not diag(±1): {off:.3e}, min |C_ii| {min_diag}");
+    let (off_fit, _) = distance_to_signed_identity(result.C_12_fit.C_12());
+    assert!(off_fit < 1e-4, "fitted C is not diag(±1): {off_fit:.3e}");
+    // C is orthogonal: Cᵀ C = I.
+    let C = result.C_12.C_12();
+    let CtC: Mat<f64> = C.transpose() * C;
+    for i in 0..CtC.nrows() {
+        for j in 0..CtC.ncols() {
+            let e = if i == j { 1.0 } else { 0.0 };
+            assert!((CtC[(i, j)] - e).abs() < 1e-9);
+        }
+    }
+}
+
+#[test]
+fn inconsistent_sizes_are_errors_not_panics() {
+    let mesh = mesh();
+    let mut c = config();
+    c.fit.k1 = 40; // above k_basis = 30
+    c.fit.k2 = 40;
+    let err = match_shapes(&mesh, &mesh, &c, &mut NoProgress).expect_err("k_fit > k_basis");
+    assert!(err.to_string().contains("k_basis"), "{err}");
+    let mut c = config();
+    c.k_basis = 700; // more eigenpairs than the 642 vertices
+    c.descriptor_k = 30;
+    assert!(match_shapes(&mesh, &mesh, &c, &mut NoProgress).is_err());
+}
+
+/// The `opsurf` binary of this build profile, built on demand (integration tests of another
+/// package do not build it).
+fn opsurf_binary() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let profile_dir = exe.parent().and_then(|d| d.parent()).expect("target/<profile>").to_path_buf();
+    let release = profile_dir.file_name().is_some_and(|n| n == "release");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+    let mut cmd = Command::new(cargo);
+    cmd.args(["build", "--quiet", "-p", "opsurf-cli", "--bin", "opsurf"]);
+    if release {
+        cmd.arg("--release");
+    }
+    let status = cmd.status().expect("cargo runs");
+    assert!(status.success(), "building opsurf failed");
+    profile_dir.join(format!("opsurf{}", std::env::consts::EXE_SUFFIX))
+}
+
+#[test]
+fn opsurf_match_writes_every_promised_file() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fmap_pipeline_cli");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let mesh = mesh();
+    let perm = permutation(mesh.n_vertices(), 12345);
+    let copy = permuted_moved_copy(&mesh, &perm);
+    let source = dir.join("source.off");
+    let target = dir.join("target.off");
+    // SOURCE = the copy, TARGET = the original: map.txt line s must be perm[s].
+    opsurf_mesh_io::write(&source, &copy).expect("write source");
+    opsurf_mesh_io::write(&target, &mesh).expect("write target");
+    let gt = dir.join("gt.txt");
+    std::fs::write(&gt, perm.iter().map(|p| format!("{p}\n")).collect::<String>()).expect("gt");
+    let out = dir.join("result");
+    let bin = opsurf_binary();
+    let args = |extra: &[&str]| {
+        let mut a: Vec<String> = vec![
+            "match".into(),
+            source.display().to_string(),
+            target.display().to_string(),
+            "--out".into(),
+            out.display().to_string(),
+            "--k".into(),
+            "30".into(),
+            "--k-fit".into(),
+            "20".into(),
+            "--n-descriptors".into(),
+            "50".into(),
+            "--quiet".into(),
+        ];
+        a.extend(extra.iter().map(|s| (*s).to_owned()));
+        a
+    };
+    let run = Command::new(&bin).args(args(&["--gt", gt.to_str().expect("utf-8"), "--samples", "50"])).output();
+    let run = run.expect("opsurf runs");
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    for file in [
+        "map.txt",
+        "map_target_to_source.txt",
+        "fmap.txt",
+        "fmap.npy",
+        "report.json",
+        "source_colored.ply",
+        "source_colored.glb",
+        "target_colored.ply",
+        "target_colored.glb",
+    ] {
+        let path = out.join(file);
+        assert!(path.metadata().is_ok_and(|m| m.len() > 0), "{file} missing or empty");
+    }
+    let map: Vec<u32> = std::fs::read_to_string(out.join("map.txt"))
+        .expect("map.txt")
+        .lines()
+        .map(|l| l.parse().expect("an index per line"))
+        .collect();
+    assert_eq!(map, perm, "map.txt is SOURCE → TARGET");
+    let fmap = std::fs::read_to_string(out.join("fmap.txt")).expect("fmap.txt");
+    let header = fmap.lines().next().expect("header");
+    assert!(header.starts_with("# C_12: 30 x 30") && header.contains("SOURCE"), "{header}");
+    assert_eq!(fmap.lines().count(), 31);
+    let npy = opsurf_mesh_io::npy::read_npy(out.join("fmap.npy")).expect("fmap.npy");
+    assert_eq!(npy.shape, [30, 30]);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json"))
+            .expect("valid JSON");
+    let mean = report.pointer("/errors/final_map/mean").and_then(|v| v.as_f64()).expect("errors in report");
+    assert_eq!(mean, 0.0, "the exact permutation has zero error");
+    for key in ["bases", "descriptors", "fit", "zoomout", "pipeline_total"] {
+        assert!(report.pointer(&format!("/timings_seconds/{key}")).and_then(|v| v.as_f64()).is_some(), "{key}");
+    }
+    let target_colored = opsurf_mesh_io::read(out.join("target_colored.ply")).expect("readable ply");
+    assert_eq!(target_colored.n_vertices(), mesh.n_vertices());
+
+    // An existing DIR is refused without --force, and nothing is changed.
+    let again = Command::new(&bin).args(args(&[])).output().expect("opsurf runs");
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    // A failing run (k above the number of vertices) leaves no directory behind.
+    let bad = dir.join("bad");
+    let fail = Command::new(&bin)
+        .args(["match", source.to_str().expect("utf-8"), target.to_str().expect("utf-8"), "--out"])
+        .arg(&bad)
+        .args(["--k", "5000", "--quiet"])
+        .output()
+        .expect("opsurf runs");
+    assert!(!fail.status.success());
+    assert!(!bad.exists(), "a failed run left {} behind", bad.display());
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .expect("dir")
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary directories left behind");
+
+    // opsurf eval agrees with report.json on the same map.
+    let eval = Command::new(&bin)
+        .args(["eval", out.join("map.txt").to_str().expect("utf-8"), "--source"])
+        .arg(&source)
+        .arg("--target")
+        .arg(&target)
+        .args(["--gt", gt.to_str().expect("utf-8"), "--samples", "50", "--json"])
+        .output()
+        .expect("opsurf runs");
+    assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
+    let text = String::from_utf8_lossy(&eval.stdout);
+    assert!(text.contains("\"mean\": 0.0"), "{text}");
+}

@@ -1,0 +1,185 @@
+"""Peer run of the functional-map pipeline with pyFM 1.3.1, run by `cargo xtask bench --peers`.
+
+Settings matched to opsurf's `match_shapes` defaults (crates/fmap/src/pipeline.rs) and to
+`opsurf match` (crates/cli/src/match_cmd.rs):
+
+* mesh1 = TARGET, mesh2 = SOURCE, so pyFM's p2p_21 is the SOURCE -> TARGET vertex map
+  (opsurf's map.txt = T_21 with the same roles);
+* preprocess: k_process = 100 eigenpairs (lumped mass, sigma = -0.01), WKS with n_descr = 100
+  energies from k_descr = 100 eigenpairs, subsample_step = 1, A-normalised columns;
+* fit: K = (50, 50), w_descr = 0.1, w_lap = 1e-3, w_dcomm = 0, w_orient = 0, the squared-difference
+  Laplacian mask (use_resolvent_laplacian = False) with the legacy weighting
+  (normalize_weights = False: the mask divided by its sum), which is opsurf's energy up to a
+  common factor; pyFM minimises it with L-BFGS-B, opsurf exactly;
+* init p2p: FM_to_p2p (standard, kd-tree); ICP: icp_refine(nit = 10); ZoomOut:
+  zoomout_refine(FM_init, nit = 10, step = 5): 50 -> 100, then the p2p map at 100.
+
+Pairs (from --shared): TOSCA remeshed cat and centaur pairs of test_pairs.txt (the first
+--pairs-per-family of each, default 5), TOSCA hires cat0 -> cat1 and michael11 -> michael12
+(skipped with --no-hires), and the 8 gorilla/human non-isometric pairs.
+
+Writes `<workdir>/fmap/pyfm.json` (per pair: stage timings in seconds and the paths of the
+point maps, one .npy of int64 per stage: init, icp, zoomout) and prints a JSON list of
+{peer, variant, compare, size, median_ns, runs} on stdout for the opsurf benchmarks
+`fmap_<stage>/<size>` (5k: remeshed cat0 -> cat1; 50k: hires michael11 -> michael12).
+The geodesic errors of these maps are computed by opsurf's own evaluator (the same one for
+both libraries): `cargo xtask verify` (group fmap) reads pyfm.json when it exists.
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+
+THREADS = os.environ.get("OPSURF_PEER_THREADS", "2")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", THREADS)
+os.environ.setdefault("OMP_NUM_THREADS", THREADS)
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from assembly import log  # noqa: E402
+
+K_PROCESS = 100
+K_FIT = 50
+N_DESCR = 100
+ZO_NIT, ZO_STEP = 10, 5
+
+
+def families(shared, per_family, hires):
+    """(family, source name, target name, source path, target path) for every pair."""
+    out = []
+    rem = os.path.join(shared, "data", "tosca", "remeshed_5k")
+    pairs_file = os.path.join(rem, "test_pairs.txt")
+    if os.path.exists(pairs_file):
+        with open(pairs_file) as f:
+            pairs = [line.split() for line in f if line.strip()]
+        for fam in ("cat", "centaur"):
+            sel = [p for p in pairs if p[0].rstrip("0123456789") == fam][:per_family]
+            for s, t in sel:
+                out.append((f"tosca_{fam}", s, t, os.path.join(rem, s + ".off"), os.path.join(rem, t + ".off")))
+    if hires:
+        hd = os.path.join(shared, "data", "tosca", "hires")
+        for s, t in (("cat0", "cat1"), ("michael11", "michael12")):
+            if os.path.exists(os.path.join(hd, s + ".off")):
+                out.append(("tosca_hires_" + s.rstrip("0123456789"), s, t,
+                            os.path.join(hd, s + ".off"), os.path.join(hd, t + ".off")))
+    gd = os.path.join(shared, "data", "nonisometric", "tosca_gorilla_human_5k")
+    gp = os.path.join(gd, "test_pairs.txt")
+    if os.path.exists(gp):
+        with open(gp) as f:
+            for line in f:
+                if line.strip():
+                    s, t = line.split()
+                    out.append(("gorilla_human", s, t, os.path.join(gd, s + ".off"), os.path.join(gd, t + ".off")))
+    return out
+
+
+def run_pair(TriMesh, FunctionalMapping, path_s, path_t):
+    """The pipeline on one pair; returns (timings, maps)."""
+    t = {}
+    t0 = time.perf_counter()
+    mesh_s = TriMesh.load(path_s)
+    mesh_t = TriMesh.load(path_t)
+    t["load"] = time.perf_counter() - t0
+    model = FunctionalMapping(mesh_t, mesh_s)  # mesh1 = TARGET, mesh2 = SOURCE
+    t0 = time.perf_counter()
+    model.preprocess(n_descr=N_DESCR, descr_type="WKS", k_process=K_PROCESS, k_descr=K_PROCESS, subsample_step=1)
+    t["preprocess"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    model.fit(K=(K_FIT, K_FIT), w_descr=1e-1, w_lap=1e-3, w_dcomm=0, w_orient=0,
+              use_resolvent_laplacian=False, normalize_weights=False)
+    t["fit"] = time.perf_counter() - t0
+    FM_init = model.FM_12.copy()
+    t0 = time.perf_counter()
+    p2p_init = model.get_p2p(FM_init)
+    t["initial_point_map"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    FM_icp = model.icp_refine(FM_init, nit=10)
+    p2p_icp = model.get_p2p(FM_icp)
+    t["icp"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    FM_zo = model.zoomout_refine(FM_init, nit=ZO_NIT, step=ZO_STEP)
+    p2p_zo = model.get_p2p(FM_zo)
+    t["zoomout"] = time.perf_counter() - t0
+    # The pipeline opsurf runs by default: preprocess, fit, init p2p, ZoomOut (no ICP).
+    t["pipeline"] = t["preprocess"] + t["fit"] + t["initial_point_map"] + t["zoomout"]
+    return t, {"init": p2p_init, "icp": p2p_icp, "zoomout": p2p_zo}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", default=None)
+    ap.add_argument("--shared", default=None)
+    ap.add_argument("--workdir", default="target/bench/peers")
+    ap.add_argument("--pairs-per-family", type=int, default=int(os.environ.get("OPSURF_FMAP_PAIRS", "5")))
+    ap.add_argument("--no-hires", action="store_true", default=os.environ.get("OPSURF_FMAP_NO_HIRES") == "1")
+    ap.add_argument("--no-real", action="store_true", help="only the benchmark torus timings")
+    args = ap.parse_args()
+    out = []
+    try:
+        from pyFM.functional import FunctionalMapping
+        from pyFM.mesh import TriMesh
+    except ImportError as e:
+        log(f"peers: skipping pyFM (not importable: {e})")
+        json.dump(out, sys.stdout)
+        return
+    wanted = None if args.sizes is None else {s.strip() for s in args.sizes.split(",")}
+
+    # Benchmark pairs (benches/benches/fmap.rs): "5k" = TOSCA remeshed cat0 -> cat1 (about 5k
+    # vertices), "50k" = TOSCA hires michael11 -> michael12 (52,565 vertices).
+    bench_pairs = []
+    if args.shared:
+        bench_pairs = [
+            ("5k", os.path.join(args.shared, "data", "tosca", "remeshed_5k", "cat0.off"),
+             os.path.join(args.shared, "data", "tosca", "remeshed_5k", "cat1.off")),
+            ("50k", os.path.join(args.shared, "data", "tosca", "hires", "michael11.off"),
+             os.path.join(args.shared, "data", "tosca", "hires", "michael12.off")),
+        ]
+    timed = {}
+    for label, ps, pt in bench_pairs:
+        if (wanted is not None and label not in wanted) or not os.path.exists(ps):
+            continue
+        timed[(ps, pt)] = run_pair(TriMesh, FunctionalMapping, ps, pt)
+        t = timed[(ps, pt)][0]
+        log(f"peers: pyFM pipeline {label}: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
+        for stage in ("pipeline", "preprocess", "fit", "zoomout"):
+            out.append(dict(peer="pyFM", variant=f"{stage} (K=50, WKS 100, ZoomOut 50->100 step 5)",
+                            compare=f"fmap_{stage}", size=label, median_ns=t[stage] * 1e9, runs=1))
+
+    if args.shared and not args.no_real:
+        workdir = os.path.join(args.workdir, "fmap")
+        os.makedirs(workdir, exist_ok=True)
+        record = dict(peer="pyFM", version=_version(), threads=THREADS,
+                      settings=dict(k_process=K_PROCESS, k_fit=K_FIT, n_descr=N_DESCR, w_descr=0.1, w_lap=1e-3,
+                                    w_dcomm=0, w_orient=0, zoomout=f"{K_FIT}->{K_FIT + ZO_NIT * ZO_STEP} step {ZO_STEP}",
+                                    icp_nit=10),
+                      pairs=[])
+        for fam, s, tname, ps, pt in families(args.shared, args.pairs_per_family, not args.no_hires):
+            t, maps = timed[(ps, pt)] if (ps, pt) in timed else run_pair(TriMesh, FunctionalMapping, ps, pt)
+            files = {}
+            for stage, p2p in maps.items():
+                path = os.path.join(workdir, f"{s}__{tname}.{stage}.npy")
+                np.save(path, np.asarray(p2p, dtype=np.int64))
+                files[stage] = os.path.abspath(path)
+            log(f"peers: pyFM {fam} {s} -> {tname}: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
+            record["pairs"].append(dict(family=fam, source=s, target=tname, source_path=ps, target_path=pt,
+                                        timings=t, maps=files))
+            with open(os.path.join(workdir, "pyfm.json"), "w") as f:
+                json.dump(record, f, indent=1)
+    json.dump(out, sys.stdout, indent=1)
+    print()
+
+
+def _version():
+    try:
+        import pyFM._version as v
+
+        return getattr(v, "__version__", "unknown")
+    except ImportError:
+        return "unknown"
+
+
+if __name__ == "__main__":
+    main()

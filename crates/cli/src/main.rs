@@ -9,6 +9,7 @@
 //! * `opsurf geodesic MESH --source I [--out FILE.npy] [--colored FILE.ply]` computes
 //!   geodesic distances by the heat method;
 //! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh;
+//! * `opsurf render MESH --out FILE.png [--field FILE.npy]` draws a PNG picture of a mesh.
 //! * `opsurf match SOURCE TARGET --out DIR [--k K] [--gt …]` computes a dense correspondence
 //!   (functional maps: WKS fit, ZoomOut) and writes the map, the functional map, a report and
 //!   coloured meshes to DIR;
@@ -25,6 +26,7 @@ mod geodesic;
 mod info;
 mod match_cmd;
 mod progress;
+mod render;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -53,6 +55,8 @@ enum Command {
     Geodesic(geodesic::GeodesicArgs),
     /// Write an analytic mesh (icosphere, torus, grid); the format follows the extension.
     Generate(generate::GenerateArgs),
+    /// Draw a mesh to PNG, coloured by position or by a per-vertex scalar field (.npy).
+    Render(render::RenderArgs),
     /// Match SOURCE to TARGET (functional maps + ZoomOut) and write the maps, a report and
     /// coloured meshes to a directory.
     Match(match_cmd::MatchArgs),
@@ -75,6 +79,7 @@ fn main() -> ExitCode {
         Command::Descriptors(args) => descriptors::run(args, cli.quiet),
         Command::Geodesic(args) => geodesic::run(args, cli.quiet),
         Command::Generate(args) => generate::run(args, cli.quiet),
+        Command::Render(args) => render::run(args),
         Command::Match(args) => match_cmd::run(args, cli.quiet),
         Command::Eval(args) => eval::run(args, cli.quiet),
     };

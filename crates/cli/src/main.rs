@@ -10,15 +10,21 @@
 //!   geodesic distances by the heat method;
 //! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh;
 //! * `opsurf render MESH --out FILE.png [--field FILE.npy]` draws a PNG picture of a mesh.
+//! * `opsurf match SOURCE TARGET --out DIR [--k K] [--gt …]` computes a dense correspondence
+//!   (functional maps: WKS fit, ZoomOut) and writes the map, the functional map, a report and
+//!   coloured meshes to DIR;
+//! * `opsurf eval MAP --source S --target T --gt GT` computes the geodesic error of a map.
 //!
 //! Errors are printed to stderr as `error: …` and the exit status is 1.
 //! Messages about progress go to stderr (silenced by `--quiet`); results go to stdout or files.
 
 mod basis;
 mod descriptors;
+mod eval;
 mod generate;
 mod geodesic;
 mod info;
+mod match_cmd;
 mod progress;
 mod render;
 
@@ -51,6 +57,11 @@ enum Command {
     Generate(generate::GenerateArgs),
     /// Draw a mesh to PNG, coloured by position or by a per-vertex scalar field (.npy).
     Render(render::RenderArgs),
+    /// Match SOURCE to TARGET (functional maps + ZoomOut) and write the maps, a report and
+    /// coloured meshes to a directory.
+    Match(match_cmd::MatchArgs),
+    /// Geodesic error of a SOURCE → TARGET vertex map against ground truth.
+    Eval(eval::EvalArgs),
 }
 
 fn main() -> ExitCode {
@@ -69,6 +80,8 @@ fn main() -> ExitCode {
         Command::Geodesic(args) => geodesic::run(args, cli.quiet),
         Command::Generate(args) => generate::run(args, cli.quiet),
         Command::Render(args) => render::run(args),
+        Command::Match(args) => match_cmd::run(args, cli.quiet),
+        Command::Eval(args) => eval::run(args, cli.quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,104 @@
+//! Supervised descriptor learning for functional maps (thesis ch. 5; spec part 1 §4, a
+//! reconstruction marked [D]): learn from training pairs with known maps which descriptors to
+//! trust, extract the subspace of functions that the learned maps transfer reliably, and match
+//! new shapes in that subspace.
+//!
+//! # Conventions
+//!
+//! Shape 1 is the reference R (the source of functions), shape 2 a training or test shape S.
+//! `C_12` is **k2 × k1** and transfers coefficients of functions on shape 1 to shape 2 (the
+//! pull-back by the point map `T_21: S → R`), `C_12 = Φ2ᵀ A2 Π_21 Φ1` (spec §1.1, as in
+//! [`opsurf_fmap`]). Bases are A-orthonormal with the lumped mass.
+//!
+//! # The math
+//!
+//! **Descriptor bank** ([`bank`]): p functions from one area-free recipe of HKS times and WKS
+//! energies, A-normalised and projected, `P = Φᵀ A F̂` (k × p), identical on every shape.
+//!
+//! **Weighted map** ([`weighted`], spec §4.2): for `w ≥ 0`, `Ω = diag(w)`,
+//!
+//! ```text
+//! C(w) = argmin_C Σ_q w_q ‖C P1[:, q] − P2[:, q]‖² + μ Σ_rc M_rc C_rc² (+ ridge),
+//! ```
+//!
+//! first column fixed to the constant's image; row r solves
+//! `(P1' Ω P1'ᵀ + diag(μ M_r + ε)) x_r = P1' Ω (P2[r, :] − f_r P1[1, :])ᵀ` by Cholesky.
+//!
+//! **Learning** ([`train`], spec §4.3): `min_{w ∈ Δ} L(w) = (1/m) Σ_i ‖C_i(w) − X_i‖²_F + ρ‖w‖²`
+//! over the simplex, with the exact gradient by the adjoint method (one extra solve per row with
+//! the same Cholesky factor): `∂L/∂w_q = (2/m) Σ_{i,r} (z_rᵀ p'_q) ρ_rq + …`, `z_r = H_r⁻¹ e_r`;
+//! projected gradient or mirror descent with Armijo backtracking, restarts, and a convex
+//! surrogate (the ground truth plugged into the normal equations) as initialiser.
+//!
+//! **Stable subspace** ([`subspace`], spec §4.4): the d eigenvectors Y of
+//! `H = (1/m) Σ_i E_iᵀ E_i`, `E_i = C_i(w*) − X_i`, with the smallest eigenvalues (the error
+//! spectrum); the confidence of x ∈ R is `‖Φ_R(x) Y‖² / ‖Φ_R(x)‖²`.
+//!
+//! **Test maps** ([`matching`], spec §4.5): `T_21(y) = argmin_x ‖Φ_S(y) C Y − Φ_R(x) Y‖`, then
+//! optionally ZoomOut in the full basis. [`match_with_model`] does all of it from a saved
+//! [`Model`] ([`model`]: a small JSON file with recipe, sizes, weights and subspace).
+//!
+//! # Example: learn on one pair, match another
+//!
+//! ```
+//! use opsurf_learning::{
+//!     Correspondences, DescriptorRecipe, LearnConfig, MatchOptions, PairProblem, PreparedShape,
+//!     learn, match_with_model,
+//! };
+//! use opsurf_mesh_io::generate::{icosphere, perturbed_icosphere};
+//! use opsurf_spectral::EigsOptions;
+//!
+//! let opts = EigsOptions::default();
+//! let reference = icosphere(2); // 162 vertices; the others share its connectivity
+//! let (k, k_fmap) = (24, 12);
+//! let (b0, _) = opsurf_spectral::laplacian_basis(&reference, k, opsurf_fem_operators::MassKind::Lumped, &opts)?;
+//! let area = opsurf_fem_operators::mass(&reference, opsurf_fem_operators::MassKind::Lumped)
+//!     .val().iter().sum::<f64>();
+//! let recipe = DescriptorRecipe::from_spectrum(&b0.Lambda, area, k, 8, 16)?;
+//! let r = PreparedShape::new(&reference, k, &recipe, &opts)?;
+//! let s1 = PreparedShape::new(&perturbed_icosphere(2, 0.05, 1), k, &recipe, &opts)?;
+//! let gt = Correspondences::identity(reference.n_vertices())?;
+//! let pairs = vec![PairProblem::new(&r, &s1, k_fmap, k_fmap, Some(&gt))?];
+//! let config = LearnConfig { subspace_dim: Some(6), ..LearnConfig::default() };
+//! let (model, info, _) = learn(&pairs, Some(&r), &recipe, k, &config, &mut |_| {})?;
+//! assert!(info.final_loss <= info.uniform_loss);
+//! let json = model.to_json()?;
+//! let model = opsurf_learning::Model::from_json(&json)?;
+//! let s2 = PreparedShape::new(&perturbed_icosphere(2, 0.05, 2), k, &recipe, &opts)?;
+//! let (T_21, match_info) = match_with_model(&model, &r, &s2, &MatchOptions::default())?;
+//! assert_eq!(T_21.n2(), 162);
+//! assert!(match_info.subspace_used);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! # Current limitations
+//!
+//! * The whole method is our reconstruction (spec §4 is [D]): the objective, the surrogate, the
+//!   subspace and the confidence are not checked against the thesis text.
+//! * The descriptor bank has HKS and WKS only (no curvature-like functions, no landmarks).
+//! * The stable subspace needs every training pair to share shape 1 (the reference); a test
+//!   shape is matched to that reference only. Learned weights alone transfer to any pair.
+//! * Only descriptor preservation + Laplacian commutativity enter `C(w)` (no commutativity with
+//!   descriptor operators, no orientation term).
+//! * Ground-truth maps from sparse correspondences are fitted by unweighted least squares on the
+//!   corresponded vertices.
+
+pub mod bank;
+mod error;
+pub mod ground_truth;
+pub mod matching;
+pub mod model;
+pub mod subspace;
+pub mod train;
+pub mod weighted;
+
+pub use bank::{DescriptorRecipe, PreparedShape};
+pub use error::{Error, Result};
+pub use ground_truth::Correspondences;
+pub use matching::{MatchInfo, MatchOptions, Refinement, match_with_model, reduced_point_map, refine};
+pub use model::{LearnConfig, Model, learn};
+pub use subspace::{StableSubspace, point_confidence, stable_subspace, training_residuals};
+pub use train::{
+    Optimizer, TrainConfig, TrainInfo, TrainProgress, project_simplex, surrogate_minimiser, train,
+};
+pub use weighted::{LossEvaluation, PairProblem, WeightedConfig, loss_and_gradient, weighted_fmap};

@@ -27,6 +27,10 @@ pub(crate) const GROUPS: &[Group] = &[
         name: "HKS / WKS vs pyFM, heat geodesics vs potpourri3d and exact (tosca_cat0_5k)",
         run: cat0_fields,
     },
+    Group {
+        name: "learning: weights, stable subspace, held-out geodesic errors (ch. 5)",
+        run: crate::checks_learning::learning,
+    },
 ];
 
 /// An inclusive range of counts.

@@ -8,7 +8,9 @@
 //! * `opsurf descriptors MESH --kind hks|wks [-k K] [-n N] --out FILE.npy` writes HKS or WKS;
 //! * `opsurf geodesic MESH --source I [--out FILE.npy] [--colored FILE.ply]` computes
 //!   geodesic distances by the heat method;
-//! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh.
+//! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh;
+//! * `opsurf learn --train PAIRS_FILE --out model.json` learns descriptor weights and a stable
+//!   subspace from pairs with ground truth (thesis ch. 5).
 //!
 //! Errors are printed to stderr as `error: …` and the exit status is 1.
 //! Messages about progress go to stderr (silenced by `--quiet`); results go to stdout or files.
@@ -18,6 +20,7 @@ mod descriptors;
 mod generate;
 mod geodesic;
 mod info;
+mod learn;
 mod progress;
 
 use clap::{Parser, Subcommand};
@@ -47,6 +50,8 @@ enum Command {
     Geodesic(geodesic::GeodesicArgs),
     /// Write an analytic mesh (icosphere, torus, grid); the format follows the extension.
     Generate(generate::GenerateArgs),
+    /// Learn descriptor weights and a stable subspace from training pairs with ground truth.
+    Learn(learn::LearnArgs),
 }
 
 fn main() -> ExitCode {
@@ -64,6 +69,7 @@ fn main() -> ExitCode {
         Command::Descriptors(args) => descriptors::run(args, cli.quiet),
         Command::Geodesic(args) => geodesic::run(args, cli.quiet),
         Command::Generate(args) => generate::run(args, cli.quiet),
+        Command::Learn(args) => learn::run(args, cli.quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -64,13 +64,14 @@ const FAMILIES: &[Family] = &[
 ];
 
 /// The methods compared, in report order.
-const METHODS: [&str; 6] = [
+const METHODS: [&str; 7] = [
     "uniform",
     "learned",
     "learned+subspace",
     "uniform+zoomout",
     "learned+zoomout",
     "learned+subspace+zoomout",
+    "oracle-X",
 ];
 
 #[derive(Serialize)]
@@ -197,7 +198,8 @@ fn run_family(shared: &Path, family: &Family) -> Result<FamilyReport> {
     let mut conf_at_rows = Vec::new();
     for name in family.test {
         let (s, vts) = prepare(name)?;
-        let pair = PairProblem::new(&reference, &s, K_FMAP, K_FMAP, None)?;
+        let gt = Correspondences::from_rows(&ref_vts, &vts)?;
+        let pair = PairProblem::new(&reference, &s, K_FMAP, K_FMAP, Some(&gt))?;
         let Cu = weighted_fmap(&pair, &uniform, &weighted)?;
         let Cl = weighted_fmap(&pair, &model.weights, &weighted)?;
         let (P1, P2) = (reference.basis.Phi(), s.basis.Phi());
@@ -209,6 +211,8 @@ fn run_family(shared: &Path, family: &Family) -> Result<FamilyReport> {
             let (_, T) = refine(&maps[i], &reference, &s, &refinement)?;
             maps.push(T);
         }
+        let X = pair.X.as_ref().context("ground truth")?;
+        maps.push(reduced_point_map(X.as_ref(), P1, P2, None)?);
         let mut means = Vec::new();
         for (m, T) in maps.iter().enumerate() {
             let errs: Vec<f64> = rows
@@ -279,7 +283,8 @@ fn gradient_check(shared: &Path, checks: &mut Vec<Check>) -> Result<()> {
     let gmax = eval.gradient.iter().fold(0.0_f64, |m, g| m.max(g.abs()));
     let mut worst = 0.0_f64;
     for q in (0..p).step_by(4) {
-        let h = 1e-6 * w[q];
+        // h = 1e-3 w_q: O(h²) truncation stays ~1e-7; smaller steps drown in rounding.
+        let h = 1e-3 * w[q];
         let (mut wp, mut wm) = (w.clone(), w.clone());
         wp[q] += h;
         wm[q] -= h;
@@ -317,7 +322,7 @@ pub(crate) fn learning(shared: &Path, checks: &mut Vec<Check>) {
                     format!("learning {}: mean geo. error learned / uniform (held-out pairs)", r.family),
                     mean("learned") / mean("uniform"),
                     1.0,
-                    format!("×1e-3 of √area: {summary}; {:.0} s", r.seconds),
+                    format!("×1e-3 of √area: {summary}; {:.0} s (oracle-X: the ground-truth map read the same way)", r.seconds),
                 ));
                 checks.push(Check::measured(
                     format!("learning {}: Spearman(confidence, error of learned+subspace)", r.family),

@@ -14,6 +14,8 @@
 //!   (functional maps: WKS fit, ZoomOut) and writes the map, the functional map, a report and
 //!   coloured meshes to DIR;
 //! * `opsurf eval MAP --source S --target T --gt GT` computes the geodesic error of a map.
+//! * `opsurf learn --train PAIRS_FILE --out model.json` learns descriptor weights and a stable
+//!   subspace from pairs with ground truth (thesis ch. 5).
 //!
 //! Errors are printed to stderr as `error: …` and the exit status is 1.
 //! Messages about progress go to stderr (silenced by `--quiet`); results go to stdout or files.
@@ -25,6 +27,7 @@ mod generate;
 mod geodesic;
 mod info;
 mod match_cmd;
+mod learn;
 mod progress;
 mod render;
 
@@ -62,6 +65,8 @@ enum Command {
     Match(match_cmd::MatchArgs),
     /// Geodesic error of a SOURCE → TARGET vertex map against ground truth.
     Eval(eval::EvalArgs),
+    /// Learn descriptor weights and a stable subspace from training pairs with ground truth.
+    Learn(learn::LearnArgs),
 }
 
 fn main() -> ExitCode {
@@ -82,6 +87,7 @@ fn main() -> ExitCode {
         Command::Render(args) => render::run(args),
         Command::Match(args) => match_cmd::run(args, cli.quiet),
         Command::Eval(args) => eval::run(args, cli.quiet),
+        Command::Learn(args) => learn::run(args, cli.quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,94 @@
+//! Continuous point maps from functional maps by vector-field flow (thesis ch. 6; Corman,
+//! Ovsjanikov, Chambolle, "Continuous matching via vector field flow", SGP 2015; spec part 1
+//! §6). Starting from a continuous map `T0: M → N`, find a flow ψ on N such that the pull-back
+//! of `ψ ∘ T0` is as close as possible to a given functional map `C*`.
+//!
+//! # The math
+//!
+//! **Vector fields as operators** (§6.1). A face-constant tangent field V on N acts on P1
+//! functions by derivation, `D_V f = ⟨V, ∇f⟩`; its Galerkin matrix is
+//! `W_V[i, j] = ∫ φ_i ⟨V, ∇φ_j⟩` ([`opsurf_fem_operators::derivation`]) and its reduced
+//! operator in an A-orthonormal eigenbasis Φ (n × k) is `𝐃_V = Φᵀ W_V Φ` (k × k). For
+//! `V = J∇f` on a closed mesh, W_V is antisymmetric, so `exp(𝐃_V)` is orthogonal.
+//!
+//! **Field basis** (§6.4, [`FieldBasis`]). `B_m ∈ {∇φ_l/√λ_l, J∇φ_l/√λ_l}`, l = 2..K+1
+//! (unit L2 norm), with reduced operators `G_m = Φᵀ W_{B_m} Φ` precomputed and penalty weights
+//! `ω_m = β (λ_l/λ_2)^{s−1}` (s = 2: the Hodge norm `‖div V‖² + ‖curl V‖²`).
+//!
+//! **Flows** (§6.2). The pull-back by the time-1 flow of `V = Σ v_m B_m` is
+//! `exp(Σ v_m G_m)` up to truncation; [`expm`] evaluates it by scaling and squaring (Padé 13)
+//! and [`expm_frechet`] its Fréchet derivative.
+//!
+//! **Matching** (§6.3, §6.5, [`optimize_flow`]). Maps are stored as image points on N
+//! ([`SurfaceMap`], a face and barycentric coordinates per source vertex), and
+//! `C_T = Φ_Mᵀ A_M Π_T Φ_N` (k_M × k_N, fmap's `C_12` with shape 1 = N, shape 2 = M).
+//! The flow lives on N: `C_{ψ∘T} ≈ C_T exp(Σ v_m G_m)`. Each Gauss–Newton iteration solves
+//! `(𝒜ᵀ𝒜 + α σ Ω) v = 𝒜ᵀ vec(C* − C_n)` with `𝒜[:, m] = vec(C_n G_m)`, then advects the
+//! points exactly ([`advect`], §6.6) and accepts the step on the true map, halving it when
+//! the energy does not decrease.
+//!
+//! **Advection** (§6.6). Inside a face the barycentric coordinates move linearly,
+//! `ḃ_c = ⟨V_t, ∇φ_c⟩`; points cross edges into the next face, slide along colliding edges
+//! (Filippov velocity), pass through vertices into the sector that contains the velocity, and
+//! slide along or stop at boundaries, exactly for the piecewise-constant field.
+//!
+//! # Conventions
+//!
+//! * Source M, target N. The continuous map `T: M → N` has one image per vertex of M.
+//! * `C*` and every `C_T` are `k_M × k_N` (rows: source basis, columns: target basis).
+//! * Bases are A-orthonormal with `Phi[:, 0]` constant (as [`opsurf_spectral::laplacian_basis`]
+//!   computes them); the field basis needs a connected mesh (one zero eigenvalue).
+//! * `J = N ×` is the counter-clockwise quarter turn in each face (outward normals).
+//!
+//! # Example: a rotation field on a sphere
+//!
+//! ```
+//! use opsurf_vector_flow::{AdvectConfig, FlowMesh, gradient_field, advect};
+//! use opsurf_mesh_io::generate::icosphere;
+//!
+//! let mesh = FlowMesh::new(&icosphere(3))?;
+//! // J∇z with z the height: the rotation about the z axis (unit angular speed).
+//! let z: Vec<f64> = mesh.positions().iter().map(|p| p[2]).collect();
+//! let zero = vec![0.0; z.len()];
+//! let field = gradient_field(&mesh, &zero, &z);
+//! let mut points = vec![mesh.vertex_point(7)?];
+//! let before = mesh.position(&points[0]);
+//! let info = advect(&mesh, &field, &mut points, 0.5, &AdvectConfig::default())?;
+//! let after = mesh.position(&points[0]);
+//! // The height is preserved exactly (level sets of z are trajectories).
+//! assert!((after[2] - before[2]).abs() < 1e-12);
+//! assert_eq!(info.n_sink, 0);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! # Current limitations
+//!
+//! * The thesis' own basis, norm and iteration are unknown (spec §6 is our reconstruction);
+//!   the sliding velocity on colliding edges is Filippov's convex combination, not the mean of
+//!   the two faces' tangential components proposed by the spec.
+//! * Fields are stationary within an outer iteration; a map is the composition of one flow
+//!   per accepted iteration.
+//! * Genus > 0 lacks the harmonic fields; boundaries break the antisymmetry of rotated
+//!   gradients.
+//! * [`map_quality`] measures continuity with Euclidean edge lengths; geodesic error and
+//!   coverage are fmap's evaluation.
+//! * Advection needs an edge-manifold target.
+
+mod advect;
+mod basis;
+mod error;
+mod expm;
+mod flow;
+mod mesh;
+mod quality;
+
+pub use advect::{AdvectConfig, AdvectInfo, BoundaryRule, PointStatus, advect, advect_map, trajectory};
+pub use basis::{FieldBasis, FieldBasisConfig, FieldKinds, FieldLabel, gradient_field};
+pub use error::{Error, Result};
+pub use expm::{ExpmInfo, expm, expm_frechet, expm_frechet_many, expm_with_info};
+pub use flow::{
+    FlowConfig, FlowInfo, FlowIteration, StepModel, StopReason, optimize_flow, optimize_flow_with_progress,
+    smooth_random_coefficients, surface_map_fmap,
+};
+pub use mesh::{FlowMesh, SurfaceMap, SurfacePoint};
+pub use quality::{MapQuality, map_quality};

@@ -1,0 +1,98 @@
+//! Simple quality measures of a continuous map that need only the meshes: orientation flips
+//! of the image triangles and the edge-length continuity (Euclidean, as a proxy for the
+//! geodesic one of spec §7.1).
+
+use crate::basis::{cross, dot};
+use crate::error::{Error, Result};
+use crate::mesh::{FlowMesh, SurfaceMap};
+
+/// Orientation and continuity of a map `T: M → N`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapQuality {
+    /// Source faces whose image triangle is oriented against the target surface (the normal of
+    /// `(T(x_i), T(x_j), T(x_k))` has a negative dot product with the mean target normal at the
+    /// three images). An orientation-preserving map between consistently oriented meshes has
+    /// none; an orientation-reversing one (a symmetry) has nearly all.
+    pub flipped_faces: usize,
+    /// Source faces whose image has zero area (collapsed); not counted as flipped.
+    pub collapsed_faces: usize,
+    /// Number of source faces.
+    pub n_faces: usize,
+    /// Mean over source edges of `|T(x_i) − T(x_j)| / |x_i − x_j|` (Euclidean).
+    pub continuity: f64,
+    /// Largest such ratio.
+    pub max_stretch: f64,
+}
+
+/// Measures [`MapQuality`] of `map` from the source mesh (positions and faces of M) into
+/// `target`.
+///
+/// # Errors
+/// [`Error::SizeMismatch`] when the map does not have one point per source vertex.
+pub fn map_quality(
+    source_positions: &[[f64; 3]],
+    source_faces: &[[u32; 3]],
+    target: &FlowMesh,
+    map: &SurfaceMap,
+) -> Result<MapQuality> {
+    if map.len() != source_positions.len() {
+        return Err(Error::SizeMismatch {
+            operation: "map_quality",
+            left: "map points",
+            left_size: map.len().to_string(),
+            right: "source vertices",
+            right_size: source_positions.len().to_string(),
+        });
+    }
+    let x = map.positions(target);
+    let pts = map.points();
+    let mut flipped = 0;
+    let mut collapsed = 0;
+    let mut sum = 0.0;
+    let mut count = 0usize;
+    let mut max_stretch: f64 = 0.0;
+    for f in source_faces {
+        let [i, j, k] = f.map(|v| v as usize);
+        let a = sub(x[j], x[i]);
+        let b = sub(x[k], x[i]);
+        let n = cross(a, b);
+        let mut reference = [0.0; 3];
+        for &v in &[i, j, k] {
+            let nf = target.normals[pts[v].face as usize];
+            for d in 0..3 {
+                reference[d] += nf[d];
+            }
+        }
+        let s = dot(n, reference);
+        let scale = dot(a, a).max(dot(b, b));
+        if dot(n, n).sqrt() <= 1e-14 * scale {
+            collapsed += 1;
+        } else if s < 0.0 {
+            flipped += 1;
+        }
+        for (p, q) in [(i, j), (j, k), (k, i)] {
+            let d0 = norm(sub(source_positions[p], source_positions[q]));
+            if d0 > 0.0 {
+                let r = norm(sub(x[p], x[q])) / d0;
+                sum += r;
+                count += 1;
+                max_stretch = max_stretch.max(r);
+            }
+        }
+    }
+    Ok(MapQuality {
+        flipped_faces: flipped,
+        collapsed_faces: collapsed,
+        n_faces: source_faces.len(),
+        continuity: if count > 0 { sum / count as f64 } else { 0.0 },
+        max_stretch,
+    })
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn norm(a: [f64; 3]) -> f64 {
+    dot(a, a).sqrt()
+}

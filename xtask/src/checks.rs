@@ -27,6 +27,10 @@ pub(crate) const GROUPS: &[Group] = &[
         name: "HKS / WKS vs pyFM, heat geodesics vs potpourri3d and exact (tosca_cat0_5k)",
         run: cat0_fields,
     },
+    Group {
+        name: "vector-field flow: cat0→cat1 map improvement (§6.7b)",
+        run: crate::checks_flow::flow_checks,
+    },
 ];
 
 /// An inclusive range of counts.

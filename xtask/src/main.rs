@@ -5,10 +5,13 @@
 //!   exits non-zero when a check fails;
 //! * `cargo xtask bench [--quick] [--peers] [--save-baseline]` — runs the criterion benchmarks,
 //!   writes `target/bench/<git-rev>.json` and compares with the newest baseline committed under
-//!   `benches/history/`.
+//!   `benches/history/`;
+//! * `cargo xtask flow-experiments [--quick]` — the vector-field flow experiments (symmetry
+//!   blending, map improvement) with figures under `target/flow/`.
 
 mod bench;
 mod checks;
+mod checks_flow;
 mod shared;
 mod verify;
 
@@ -29,6 +32,12 @@ enum Command {
     Verify,
     /// Run the criterion benchmarks and compare with the committed baseline.
     Bench(bench::Args),
+    /// Vector-field flow experiments (symmetry blending, map improvement) with figures in target/flow.
+    FlowExperiments {
+        /// Small sizes (a few minutes).
+        #[arg(long)]
+        quick: bool,
+    },
 }
 
 fn main() {
@@ -36,6 +45,7 @@ fn main() {
     let result: Result<()> = match cli.command {
         Command::Verify => verify::run(),
         Command::Bench(args) => bench::run(&args),
+        Command::FlowExperiments { quick } => checks_flow::experiments(quick),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

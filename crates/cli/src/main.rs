@@ -8,6 +8,8 @@
 //! * `opsurf descriptors MESH --kind hks|wks [-k K] [-n N] --out FILE.npy` writes HKS or WKS;
 //! * `opsurf geodesic MESH --source I [--out FILE.npy] [--colored FILE.ply]` computes
 //!   geodesic distances by the heat method;
+//! * `opsurf flow SOURCE TARGET --fmap FILE [--init identity|symmetry|MAP.txt] --out DIR` flows a
+//!   continuous map along vector fields towards a functional map (vector-field flow);
 //! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh;
 //! * `opsurf render MESH --out FILE.png [--field FILE.npy]` draws a PNG picture of a mesh.
 //!
@@ -16,6 +18,7 @@
 
 mod basis;
 mod descriptors;
+mod flow;
 mod generate;
 mod geodesic;
 mod info;
@@ -47,6 +50,9 @@ enum Command {
     Descriptors(descriptors::DescriptorArgs),
     /// Geodesic distances from source vertices (heat method), as .npy or text.
     Geodesic(geodesic::GeodesicArgs),
+    /// Flow a continuous map along tangent vector fields until its functional map approaches
+    /// a given one (thesis ch. 6); writes barycentric and vertex maps.
+    Flow(flow::FlowArgs),
     /// Write an analytic mesh (icosphere, torus, grid); the format follows the extension.
     Generate(generate::GenerateArgs),
     /// Draw a mesh to PNG, coloured by position or by a per-vertex scalar field (.npy).
@@ -68,6 +74,7 @@ fn main() -> ExitCode {
         Command::Descriptors(args) => descriptors::run(args, cli.quiet),
         Command::Geodesic(args) => geodesic::run(args, cli.quiet),
         Command::Generate(args) => generate::run(args, cli.quiet),
+        Command::Flow(args) => flow::run(args, cli.quiet),
         Command::Render(args) => render::run(args),
     };
     match result {

@@ -1,5 +1,5 @@
 //! The vector-field basis of spec part 1 §6.4: gradients `∇φ_l` and rotated gradients `J∇φ_l`
-//! of Laplace–Beltrami eigenfunctions (l = 2..K+1), L2-normalised, with a Sobolev-type
+//! of Laplace–Beltrami eigenfunctions (l = 2..K+1), scale-normalised, with a Sobolev-type
 //! weight per field, and the reduced derivation operators `G_m = Φᵀ W_{B_m} Φ` (k × k).
 
 use crate::error::{Error, Result};
@@ -42,8 +42,10 @@ impl Default for FieldBasisConfig {
     }
 }
 
-/// One field of the basis: `B_m = ∇φ_l / √λ_l` or `J∇φ_l / √λ_l` (unit L2 norm, since
-/// `‖∇φ_l‖² = φ_lᵀ W φ_l = λ_l`).
+/// One field of the basis: `B_m = a ∇φ_l / √λ_l` or `a J∇φ_l / √λ_l`, with `a` the total
+/// area. Since `‖∇φ_l‖² = φ_lᵀ W φ_l = λ_l`, `‖B_m‖² = a²`: the RMS speed is `√a`, the size
+/// of the shape, so a coefficient v moves points by about `v` times the shape's size in unit
+/// time, whatever the mesh's scale.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FieldLabel {
     /// The eigenfunction index l (0-based column of Φ; l ≥ 1).
@@ -67,7 +69,7 @@ pub struct FieldBasis {
     k: usize,
     labels: Vec<FieldLabel>,
     weights: Vec<f64>,
-    /// Normalised generating functions `φ_l / √λ_l`, one column per field (n × M).
+    /// Normalised generating functions `a φ_l / √λ_l`, one column per field (n × M).
     generators: Mat<f64>,
     G: Vec<Mat<f64>>,
 }
@@ -157,9 +159,10 @@ impl FieldBasis {
                 weights.push(beta * (lambda / lambda2).powf(config.sobolev_order - 1.0));
             }
         }
+        let area: f64 = mesh.areas.iter().sum();
         let generators = Mat::from_fn(n, labels.len(), |i, m| {
             let l = labels[m];
-            Phi[(i, l.eigen)] / l.lambda.sqrt()
+            area * Phi[(i, l.eigen)] / l.lambda.sqrt()
         });
         let G = reduced_operators(mesh, Phi.subcols(0, k), generators.as_ref(), &labels);
         Ok(Self { k, labels, weights, generators, G })

@@ -11,8 +11,8 @@
 //! operator in an A-orthonormal eigenbasis Φ (n × k) is `𝐃_V = Φᵀ W_V Φ` (k × k). For
 //! `V = J∇f` on a closed mesh, W_V is antisymmetric, so `exp(𝐃_V)` is orthogonal.
 //!
-//! **Field basis** (§6.4, [`FieldBasis`]). `B_m ∈ {∇φ_l/√λ_l, J∇φ_l/√λ_l}`, l = 2..K+1
-//! (unit L2 norm), with reduced operators `G_m = Φᵀ W_{B_m} Φ` precomputed and penalty weights
+//! **Field basis** (§6.4, [`FieldBasis`]). `B_m ∈ {a∇φ_l/√λ_l, aJ∇φ_l/√λ_l}`, l = 2..K+1,
+//! a the area (RMS speed √a: coefficients are fractions of the shape's size), with reduced operators `G_m = Φᵀ W_{B_m} Φ` precomputed and penalty weights
 //! `ω_m = β (λ_l/λ_2)^{s−1}` (s = 2: the Hodge norm `‖div V‖² + ‖curl V‖²`).
 //!
 //! **Flows** (§6.2). The pull-back by the time-1 flow of `V = Σ v_m B_m` is
@@ -66,6 +66,14 @@
 //! * The thesis' own basis, norm and iteration are unknown (spec §6 is our reconstruction);
 //!   the sliding velocity on colliding edges is Filippov's convex combination, not the mean of
 //!   the two faces' tangential components proposed by the spec.
+//! * Symmetry blending with `C* = ½(C_id + C_sym)` (spec §6.7a): the flow keeps the
+//!   orientation class of the initial map (flows are isotopic to the identity), but the exact
+//!   symmetry is *not* a minimiser of the blended energy: `C*` kills the odd functions, and
+//!   any map that blurs them (barycentric images between vertices, or compression towards the
+//!   symmetry plane with gradient fields) has a lower energy than the symmetry itself. From a
+//!   perturbed symmetry the flow moves towards the symmetry but stops short of it; use
+//!   rotated gradients only ([`FieldKinds::RotatedGradients`], area-preserving flows) and a
+//!   rectangular `C*` (k_M > k_N) to limit this.
 //! * Fields are stationary within an outer iteration; a map is the composition of one flow
 //!   per accepted iteration.
 //! * Genus > 0 lacks the harmonic fields; boundaries break the antisymmetry of rotated

@@ -87,7 +87,7 @@ fn target_equal_to_the_initial_map_is_a_fixed_point() {
 fn recovers_a_known_flow() {
     let s = ellipsoid(3, 20, 20, 8);
     let id = SurfaceMap::identity(&s.mesh).unwrap();
-    let v0 = smooth_random_coefficients(&s.fields, 0.15, 42);
+    let v0 = smooth_random_coefficients(&s.fields, 0.02, 42);
     let field = s.fields.field(&s.mesh, &v0).unwrap();
     let (moved, _) = advect_map(&s.mesh, &field, &id, 1.0, &AdvectConfig::default()).unwrap();
     let C_star = s.fmap(&moved);
@@ -137,7 +137,7 @@ fn symmetry_blending_keeps_the_orientation_class() {
     assert!(s.mean_distance(&out, &id) < 0.2 * s.mean_distance(&out, &sym));
 
     // From a perturbed symmetry: converges towards the symmetry and stays reversing.
-    let v0 = smooth_random_coefficients(&area_preserving, 0.1, 7);
+    let v0 = smooth_random_coefficients(&area_preserving, 0.012, 7);
     let field = area_preserving.field(&s.mesh, &v0).unwrap();
     let (start, _) = advect_map(&s.mesh, &field, &sym, 1.0, &AdvectConfig::default()).unwrap();
     let d0 = s.mean_distance(&start, &sym);

@@ -65,7 +65,7 @@ fn rotated_gradients_are_antisymmetric_and_exp_is_orthogonal() {
     let config =
         FieldBasisConfig { n_eigen: 8, kinds: FieldKinds::RotatedGradients, ..FieldBasisConfig::default() };
     let fields = FieldBasis::new(&mesh, b.Phi(), &b.Lambda, 20, &config).unwrap();
-    let v = smooth_random_coefficients(&fields, 3.0, 1);
+    let v = smooth_random_coefficients(&fields, 0.25, 1);
     let X = fields.operator(&v).unwrap();
     let asym = (&X + X.transpose()).norm_max();
     assert!(asym < 1e-12 * X.norm_max(), "antisymmetry {asym}");
@@ -76,7 +76,7 @@ fn rotated_gradients_are_antisymmetric_and_exp_is_orthogonal() {
     // Gradient fields are not antisymmetric: the check above can fail.
     let config = FieldBasisConfig { n_eigen: 8, kinds: FieldKinds::Gradients, ..FieldBasisConfig::default() };
     let grads = FieldBasis::new(&mesh, b.Phi(), &b.Lambda, 20, &config).unwrap();
-    let Y = grads.operator(&smooth_random_coefficients(&grads, 3.0, 1)).unwrap();
+    let Y = grads.operator(&smooth_random_coefficients(&grads, 0.25, 1)).unwrap();
     assert!((&Y + Y.transpose()).norm_max() > 1e-3 * Y.norm_max());
     // Zero field: exp(0) = I.
     let Z = fields.operator(&vec![0.0; fields.len()]).unwrap();
@@ -130,7 +130,7 @@ fn forward_then_backward_returns() {
     let config =
         FieldBasisConfig { n_eigen: 6, kinds: FieldKinds::RotatedGradients, ..FieldBasisConfig::default() };
     let fields = FieldBasis::new(&mesh, b.Phi(), &b.Lambda, 16, &config).unwrap();
-    let field = fields.field(&mesh, &smooth_random_coefficients(&fields, 1.0, 5)).unwrap();
+    let field = fields.field(&mesh, &smooth_random_coefficients(&fields, 0.08, 5)).unwrap();
     let start = scattered_points(&mesh, 300);
     let mut points = start.clone();
     let fwd = advect(&mesh, &field, &mut points, 1.5, &AdvectConfig::default()).unwrap();

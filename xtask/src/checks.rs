@@ -31,6 +31,10 @@ pub(crate) const GROUPS: &[Group] = &[
         name: "learning: weights, stable subspace, held-out geodesic errors (ch. 5)",
         run: crate::checks_learning::learning,
     },
+    Group {
+        name: "vector-field flow: cat0→cat1 map improvement (§6.7b)",
+        run: crate::checks_flow::flow_checks,
+    },
 ];
 
 /// An inclusive range of counts.

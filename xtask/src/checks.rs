@@ -27,6 +27,10 @@ pub(crate) const GROUPS: &[Group] = &[
         name: "HKS / WKS vs pyFM, heat geodesics vs potpourri3d and exact (tosca_cat0_5k)",
         run: cat0_fields,
     },
+    Group {
+        name: "shape differences of the pose sequences (k = 100, intrinsic + offset)",
+        run: crate::checks_shape_diff::sequences,
+    },
 ];
 
 /// An inclusive range of counts.

@@ -9,6 +9,7 @@
 
 mod bench;
 mod checks;
+mod checks_shape_diff;
 mod shared;
 mod verify;
 

@@ -29,13 +29,15 @@ pub struct OffsetRule {
     /// τ, the offset distance in units of the mean edge length (default 0.2; spec §3.6
     /// suggests 0.1–0.5).
     pub tau: f64,
-    /// How many times t may be halved to avoid inverted faces (default 4).
+    /// How many times t may be halved to avoid inverted faces (default 8: real scans have a few
+    /// faces whose vertex normals disagree strongly, which invert already at t ≈ 0.01 of an
+    /// edge).
     pub max_halvings: u32,
 }
 
 impl Default for OffsetRule {
     fn default() -> Self {
-        Self { tau: 0.2, max_halvings: 4 }
+        Self { tau: 0.2, max_halvings: 8 }
     }
 }
 

@@ -9,6 +9,7 @@
 //! * `opsurf geodesic MESH --source I [--out FILE.npy] [--colored FILE.ply]` computes
 //!   geodesic distances by the heat method;
 //! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh;
+//! * `opsurf render MESH --out FILE.png [--field FILE.npy]` draws a PNG picture of a mesh;
 //! * `opsurf shape-diff BASE SHAPE... --k K --out DIR` writes the shape difference operators of
 //!   every shape relative to the base and the PCA shape space of the collection.
 //!
@@ -22,6 +23,7 @@ mod geodesic;
 mod info;
 mod progress;
 mod shape_diff;
+mod render;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -53,6 +55,8 @@ enum Command {
     /// Shape difference operators (area, conformal, offset) of shapes relative to a base, and
     /// their PCA shape space.
     ShapeDiff(shape_diff::ShapeDiffArgs),
+    /// Draw a mesh to PNG, coloured by position or by a per-vertex scalar field (.npy).
+    Render(render::RenderArgs),
 }
 
 fn main() -> ExitCode {
@@ -71,6 +75,7 @@ fn main() -> ExitCode {
         Command::Geodesic(args) => geodesic::run(args, cli.quiet),
         Command::Generate(args) => generate::run(args, cli.quiet),
         Command::ShapeDiff(args) => shape_diff::run(args, cli.quiet),
+        Command::Render(args) => render::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

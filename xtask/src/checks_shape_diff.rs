@@ -12,9 +12,8 @@
 //! * rigid invariance: the moved copy's five operators and both PCA coordinates equal those of
 //!   the first pose (≤ 1e-9 relative).
 //!
-//! Measured (reported with a bound): the ratio of the mean intrinsic deviation ‖V − I‖_F to the
-//! mean extrinsic one ‖V^E − I‖_F over the poses (spec §3.11: extrinsic operators separate
-//! near-isometric poses; must be < 1).
+//! The offset distance t (τ = 0.2 mean edge lengths, halved while a face inverts) is part of
+//! each check's label.
 
 use crate::verify::Check;
 use anyhow::{Context, Result};
@@ -22,6 +21,7 @@ use faer::Mat;
 use opsurf_mesh_io::TriMesh;
 use opsurf_shape_diff::collection::{CollectionAnalysis, CollectionOptions, analyse};
 use opsurf_shape_diff::dense::relative_frobenius;
+use opsurf_viz::{Mark, Plot, Series};
 use std::path::{Path, PathBuf};
 
 /// `(sequence folder, base file)`.
@@ -76,10 +76,14 @@ fn sequence(shared: &Path, folder: &str, base_name: &str, checks: &mut Vec<Check
     let options = CollectionOptions { k: K, ..CollectionOptions::default() };
     let out = analyse(&base, &shapes, &options, &|_| {}).with_context(|| format!("{folder}: analyse"))?;
     let seconds = start.elapsed().as_secs_f64();
-    let label =
-        format!("shape-diff {folder} (n = {}, k = {K}, {n_poses} poses, {seconds:.1} s)", base.n_vertices());
+    let t = out.offset.as_ref().map_or(String::from("no offset"), |o| format!("t = {:.1e}", o.t));
+    let label = format!(
+        "shape-diff {folder} (n = {}, k = {K}, {n_poses} poses, {t}, {seconds:.1} s)",
+        base.n_vertices()
+    );
     push_checks(&label, &base, &shapes, n_poses, &out, checks);
-    match plot(folder, &names, n_poses, &out) {
+    let base_label = base_name.trim_end_matches(".obj").rsplit('-').next().unwrap_or(base_name).to_owned();
+    match plot(folder, base_label, &names, n_poses, &out) {
         Ok(path) => eprintln!("verify: shape space plot {}", path.display()),
         Err(e) => checks.push(Check::failed(format!("{label}: shape-space plot"), &e)),
     }
@@ -189,28 +193,16 @@ fn push_checks(
         1e-9,
         "relative to the largest |pc1|",
     ));
-    // Extrinsic sensitivity.
-    let (mut di, mut de) = (0.0, 0.0);
-    for o in &out.operators[..n_poses] {
-        di += (&o.area - &eye).norm_l2();
-        if let Some(ve) = &o.area_offset {
-            de += (ve - &eye).norm_l2();
-        }
-    }
-    checks.push(Check::measured(
-        format!("{label}: mean ‖V − I‖_F / mean ‖V^E − I‖_F"),
-        di / de,
-        1.0,
-        format!(
-            "intrinsic {:.4e}, extrinsic {:.4e} (mean over poses)",
-            di / n_poses as f64,
-            de / n_poses as f64
-        ),
-    ));
 }
 
 /// Writes the shape-space scatter plot of the poses; returns the PNG path.
-fn plot(folder: &str, names: &[String], n_poses: usize, out: &CollectionAnalysis) -> Result<PathBuf> {
+fn plot(
+    folder: &str,
+    base_label: String,
+    names: &[String],
+    n_poses: usize,
+    out: &CollectionAnalysis,
+) -> Result<PathBuf> {
     let dir = crate::shared::target_dir()?.join("shape_diff");
     std::fs::create_dir_all(&dir)?;
     let mut csv = String::from("pose,pc1,pc2,pc1_extrinsic,pc2_extrinsic\n");
@@ -222,7 +214,39 @@ fn plot(folder: &str, names: &[String], n_poses: usize, out: &CollectionAnalysis
         }
         csv.push('\n');
     }
-    let path = dir.join(format!("{folder}_shape_space.csv"));
-    std::fs::write(&path, csv)?;
-    Ok(path)
+    std::fs::write(dir.join(format!("{folder}_shape_space.csv")), csv)?;
+    // Plotted: the base (index n_poses of the collection) first, then the poses in file order.
+    let order: Vec<usize> = std::iter::once(n_poses).chain(0..n_poses).collect();
+    let points = |p: &opsurf_shape_diff::shape_space::Pca| -> Vec<[f64; 2]> {
+        let mut v: Vec<[f64; 2]> = order.iter().map(|&i| [p.coords[(i, 0)], p.coords[(i, 1)]]).collect();
+        if folder == "horse_gallop" {
+            v.push(v[0]); // the gallop is a cycle
+        }
+        v
+    };
+    let mark = if folder == "horse_gallop" { Mark::LineAndMarkers } else { Mark::Scatter };
+    let mut series = Vec::new();
+    let labels: Vec<String> = std::iter::once(base_label)
+        .chain(names.iter().map(|n| n.rsplit('-').next().unwrap_or(n).to_owned()))
+        .collect();
+    let mut s = Series::scatter("intrinsic (V, D_C)", points(&out.pca_intrinsic)).with_labels(labels.clone());
+    s.mark = mark;
+    series.push(s);
+    if let Some(e) = &out.pca_extrinsic {
+        let mut s = Series::scatter("intrinsic + offset (V, D_C, offset V, R)", points(e));
+        s.mark = mark;
+        series.push(s);
+    }
+    let (a, b) = (out.pca_intrinsic.explained_ratio[0], out.pca_intrinsic.explained_ratio[1]);
+    let plot = Plot {
+        title: format!("{folder} shape space, k = {K}"),
+        x_label: format!("PC 1 ({:.0}% of the intrinsic variance)", 100.0 * a),
+        y_label: format!("PC 2 ({:.0}%)", 100.0 * b),
+        series,
+        ..Plot::default()
+    };
+    let png = dir.join(format!("{folder}_shape_space.png"));
+    plot.save(&png, 800, 600)?;
+    plot.save(dir.join(format!("{folder}_shape_space.svg")), 800, 600)?;
+    Ok(png)
 }

@@ -22,8 +22,8 @@ mod generate;
 mod geodesic;
 mod info;
 mod progress;
-mod shape_diff;
 mod render;
+mod shape_diff;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

@@ -22,6 +22,7 @@ use faer::Mat;
 use opsurf_mesh_io::npy::{NpyArray, write_npy};
 use opsurf_shape_diff::OffsetRule;
 use opsurf_shape_diff::collection::{CollectionOptions, Stage, analyse};
+use opsurf_viz::{Plot, Series};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -74,6 +75,35 @@ fn write_matrix(path: &Path, M: &Mat<f64>) -> Result<()> {
     }
     write_npy(path, &NpyArray::matrix(r, c, data)?)
         .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Short labels of the shapes for the plot (the last `-`/`_` part of each file stem).
+fn short_labels(paths: &[PathBuf]) -> Vec<String> {
+    paths
+        .iter()
+        .map(|p| {
+            let s = stem(p);
+            s.rsplit(['-', '_']).next().unwrap_or(&s).to_owned()
+        })
+        .collect()
+}
+
+/// `shape_space.png` and `shape_space.svg`: the intrinsic (and extrinsic) PCA coordinates.
+fn plot(dir: &Path, labels: &[String], intr: &[[f64; 2]], extr: Option<&[[f64; 2]]>, k: usize) -> Result<()> {
+    let mut series = vec![Series::scatter("intrinsic (V, D_C)", intr.to_vec()).with_labels(labels.to_vec())];
+    if let Some(e) = extr {
+        series.push(Series::scatter("intrinsic + offset (V, D_C, offset V, R)", e.to_vec()));
+    }
+    let plot = Plot {
+        title: format!("shape space (k = {k})"),
+        x_label: "PC 1".to_owned(),
+        y_label: "PC 2".to_owned(),
+        series,
+        ..Plot::default()
+    };
+    plot.save(dir.join("shape_space.png"), 800, 600).context("cannot write shape_space.png")?;
+    plot.save(dir.join("shape_space.svg"), 800, 600).context("cannot write shape_space.svg")?;
+    Ok(())
 }
 
 fn stem(path: &Path) -> String {
@@ -154,6 +184,7 @@ pub(crate) fn run(args: &ShapeDiffArgs, quiet: bool) -> Result<()> {
     }
     std::fs::write(args.out.join("shape_space.csv"), csv).context("cannot write shape_space.csv")?;
     write_matrix(&args.out.join("shape_space.npy"), &Mat::from_fn(intr.len(), 2, |i, j| intr[i][j]))?;
+    plot(&args.out, &short_labels(&args.shapes), &intr, extr.as_deref(), args.k)?;
     let summary = Summary {
         base: args.base.display().to_string(),
         n_vertices: base.n_vertices(),

@@ -35,6 +35,10 @@ pub(crate) const GROUPS: &[Group] = &[
         name: "vector-field flow: cat0→cat1 map improvement (§6.7b)",
         run: crate::checks_flow::flow_checks,
     },
+    Group {
+        name: "shape differences of the pose sequences (k = 100, intrinsic + offset)",
+        run: crate::checks_shape_diff::sequences,
+    },
 ];
 
 /// An inclusive range of counts.

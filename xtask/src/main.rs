@@ -13,6 +13,7 @@ mod bench;
 mod checks;
 mod checks_learning;
 mod checks_flow;
+mod checks_shape_diff;
 mod shared;
 mod verify;
 

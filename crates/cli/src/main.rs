@@ -18,6 +18,9 @@
 //! * `opsurf eval MAP --source S --target T --gt GT` computes the geodesic error of a map.
 //! * `opsurf learn --train PAIRS_FILE --out model.json` learns descriptor weights and a stable
 //!   subspace from pairs with ground truth (thesis ch. 5).
+//! * `opsurf render MESH --out FILE.png [--field FILE.npy]` draws a PNG picture of a mesh;
+//! * `opsurf shape-diff BASE SHAPE... --k K --out DIR` writes the shape difference operators of
+//!   every shape relative to the base and the PCA shape space of the collection.
 //!
 //! Errors are printed to stderr as `error: …` and the exit status is 1.
 //! Messages about progress go to stderr (silenced by `--quiet`); results go to stdout or files.
@@ -33,6 +36,7 @@ mod match_cmd;
 mod learn;
 mod progress;
 mod render;
+mod shape_diff;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -64,6 +68,9 @@ enum Command {
     Flow(flow::FlowArgs),
     /// Write an analytic mesh (icosphere, torus, grid); the format follows the extension.
     Generate(generate::GenerateArgs),
+    /// Shape difference operators (area, conformal, offset) of shapes relative to a base, and
+    /// their PCA shape space.
+    ShapeDiff(shape_diff::ShapeDiffArgs),
     /// Draw a mesh to PNG, coloured by position or by a per-vertex scalar field (.npy).
     Render(render::RenderArgs),
     /// Match SOURCE to TARGET (functional maps + ZoomOut) and write the maps, a report and
@@ -91,6 +98,7 @@ fn main() -> ExitCode {
         Command::Geodesic(args) => geodesic::run(args, cli.quiet),
         Command::Generate(args) => generate::run(args, cli.quiet),
         Command::Flow(args) => flow::run(args, cli.quiet),
+        Command::ShapeDiff(args) => shape_diff::run(args, cli.quiet),
         Command::Render(args) => render::run(args),
         Command::Match(args) => match_cmd::run(args, cli.quiet),
         Command::Eval(args) => eval::run(args, cli.quiet),

@@ -27,6 +27,14 @@ pub(crate) const GROUPS: &[Group] = &[
         name: "HKS / WKS vs pyFM, heat geodesics vs potpourri3d and exact (tosca_cat0_5k)",
         run: cat0_fields,
     },
+    Group {
+        name: "reconstruct: full-basis recovery on the sequences",
+        run: crate::checks_reconstruct::full_basis,
+    },
+    Group {
+        name: "reconstruct: truncated reconstruction on the sequences",
+        run: crate::checks_reconstruct::truncated,
+    },
 ];
 
 /// An inclusive range of counts.

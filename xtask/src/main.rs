@@ -9,6 +9,7 @@
 
 mod bench;
 mod checks;
+mod checks_reconstruct;
 mod shared;
 mod verify;
 

@@ -8,7 +8,9 @@
 //! * `opsurf descriptors MESH --kind hks|wks [-k K] [-n N] --out FILE.npy` writes HKS or WKS;
 //! * `opsurf geodesic MESH --source I [--out FILE.npy] [--colored FILE.ply]` computes
 //!   geodesic distances by the heat method;
-//! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh.
+//! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh;
+//! * `opsurf reconstruct BASE --operators DIR --out FILE` reconstructs a shape from the
+//!   truncated shape differences written by `opsurf shape-diff`, with a residual report.
 //!
 //! Errors are printed to stderr as `error: …` and the exit status is 1.
 //! Messages about progress go to stderr (silenced by `--quiet`); results go to stdout or files.
@@ -19,6 +21,7 @@ mod generate;
 mod geodesic;
 mod info;
 mod progress;
+mod reconstruct;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -47,6 +50,8 @@ enum Command {
     Geodesic(geodesic::GeodesicArgs),
     /// Write an analytic mesh (icosphere, torus, grid); the format follows the extension.
     Generate(generate::GenerateArgs),
+    /// Reconstruct a shape from its truncated (intrinsic + offset) shape differences.
+    Reconstruct(reconstruct::ReconstructArgs),
 }
 
 fn main() -> ExitCode {
@@ -64,6 +69,7 @@ fn main() -> ExitCode {
         Command::Descriptors(args) => descriptors::run(args, cli.quiet),
         Command::Geodesic(args) => geodesic::run(args, cli.quiet),
         Command::Generate(args) => generate::run(args, cli.quiet),
+        Command::Reconstruct(args) => reconstruct::run(args, cli.quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -39,6 +39,14 @@ pub(crate) const GROUPS: &[Group] = &[
         name: "shape differences of the pose sequences (k = 100, intrinsic + offset)",
         run: crate::checks_shape_diff::sequences,
     },
+    Group {
+        name: "reconstruct: full-basis recovery on the sequences",
+        run: crate::checks_reconstruct::full_basis,
+    },
+    Group {
+        name: "reconstruct: truncated reconstruction on the sequences",
+        run: crate::checks_reconstruct::truncated,
+    },
 ];
 
 /// An inclusive range of counts.

@@ -14,6 +14,7 @@ mod checks;
 mod checks_learning;
 mod checks_flow;
 mod checks_shape_diff;
+mod checks_reconstruct;
 mod shared;
 mod verify;
 

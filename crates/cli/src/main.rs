@@ -21,6 +21,8 @@
 //! * `opsurf render MESH --out FILE.png [--field FILE.npy]` draws a PNG picture of a mesh;
 //! * `opsurf shape-diff BASE SHAPE... --k K --out DIR` writes the shape difference operators of
 //!   every shape relative to the base and the PCA shape space of the collection.
+//! * `opsurf reconstruct BASE --operators DIR --out FILE` reconstructs a shape from the
+//!   truncated shape differences written by `opsurf shape-diff`, with a residual report.
 //!
 //! Errors are printed to stderr as `error: …` and the exit status is 1.
 //! Messages about progress go to stderr (silenced by `--quiet`); results go to stdout or files.
@@ -37,6 +39,7 @@ mod learn;
 mod progress;
 mod render;
 mod shape_diff;
+mod reconstruct;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -80,6 +83,8 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Learn descriptor weights and a stable subspace from training pairs with ground truth.
     Learn(learn::LearnArgs),
+    /// Reconstruct a shape from its truncated (intrinsic + offset) shape differences.
+    Reconstruct(reconstruct::ReconstructArgs),
 }
 
 fn main() -> ExitCode {
@@ -103,6 +108,7 @@ fn main() -> ExitCode {
         Command::Match(args) => match_cmd::run(args, cli.quiet),
         Command::Eval(args) => eval::run(args, cli.quiet),
         Command::Learn(args) => learn::run(args, cli.quiet),
+        Command::Reconstruct(args) => reconstruct::run(args, cli.quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -158,7 +158,7 @@ impl Default for PipelineConfig {
             descriptor_step: 1,
             fit: FitConfig::default(),
             icp: None,
-            zoomout: Some(ZoomOutConfig { k_max: 100, step: 5, method: P2pMethod::Standard }),
+            zoomout: Some(ZoomOutConfig { k_max: 100, step: 5, method: P2pMethod::Standard, ..ZoomOutConfig::default() }),
             zoomout_k0: None,
             p2p_method: P2pMethod::Standard,
             reverse_map: false,

@@ -135,8 +135,8 @@ pub use error::{Error, Result};
 pub use fit::{CgIteration, FitConfig, FitInfo, FitSolver, LaplacianMask, Orientation, fit, fit_with_meshes};
 pub use precise::{PreciseConfig, PreciseInfo, PrecisePointMap, fmap_to_p2p_precise, p2p_to_fmap_precise};
 pub use refine::{
-    IcpConfig, IcpInfo, IcpIteration, ZoomOutConfig, ZoomOutInfo, ZoomOutIteration, icp, zoomout,
-    zoomout_sampled,
+    IcpConfig, IcpInfo, IcpIteration, RectangularZoomOut, ZoomOutConfig, ZoomOutInfo, ZoomOutIteration, icp,
+    zoomout, zoomout_rectangular, zoomout_sampled,
 };
 pub use sampling::{FpsMetric, farthest_point_sampling};
 pub use types::{FunctionalMap, PointMap, ShapeBasis};

@@ -100,7 +100,7 @@ pub fn icp(
     Ok((FunctionalMap::new(C)?, PointMap::new(nn.index, basis1.n_vertices())?, info))
 }
 
-/// Options of [`zoomout`] and [`zoomout_sampled`].
+/// Options of [`zoomout`], [`zoomout_rectangular`] and [`zoomout_sampled`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ZoomOutConfig {
     /// The final number of columns `k1_max` of the map (basis functions of shape 1; default
@@ -111,17 +111,22 @@ pub struct ZoomOutConfig {
     pub step: usize,
     /// The point-map conversion of each step (default [`P2pMethod::Standard`], as ZoomOut).
     pub method: P2pMethod,
-    /// Rectangular ZoomOut: the final number of rows `k2_max` (basis functions of shape 2);
-    /// `None` (default) means `k_max`, a square final map.
-    pub k2_max: Option<usize>,
-    /// Rectangular ZoomOut: growth of k2 per iteration; `None` (default) means `step`.
-    pub step2: Option<usize>,
 }
 
 impl Default for ZoomOutConfig {
     fn default() -> Self {
-        Self { k_max: 100, step: 1, method: P2pMethod::Standard, k2_max: None, step2: None }
+        Self { k_max: 100, step: 1, method: P2pMethod::Standard }
     }
+}
+
+/// The sizes of shape 2 for [`zoomout_rectangular`]: the rows of `C_12` grow from the initial
+/// k2 by `step2` up to `k2_max`, independently of the columns.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RectangularZoomOut {
+    /// Final number of rows (basis functions of shape 2); at least the initial k2.
+    pub k2_max: usize,
+    /// Growth of k2 per iteration; at least 1.
+    pub step2: usize,
 }
 
 /// One ZoomOut iteration (from size `k` to the next size).
@@ -150,24 +155,51 @@ pub struct ZoomOutInfo {
 }
 
 /// ZoomOut refinement of `C_12` (k2 × k1; shape 1 → shape 2 for functions) up to
-/// `k2_max × k_max`, with the A2-weighted conversion. Returns the final `C_12`, its point map
+/// `k_max × k_max`, with the A2-weighted conversion. Returns the final `C_12`, its point map
 /// `T_21` (shape 2 → shape 1) and the per-iteration report.
 ///
-/// Square by default (`k2_max = k_max`, one step for both sizes); with `k2_max`/`step2` set
-/// the two sizes grow at their own rates (rectangular ZoomOut, e.g. for partial shapes,
-/// ZoomOut §5.2.5), each clamped at its maximum, until both are reached. With the final sizes
-/// equal to the initial ones it is a single conversion to a point map.
+/// Both sizes grow by `step` (each clamped at `k_max`) until both reach `k_max`; with
+/// `k_max` equal to the initial sizes it is a single conversion to a point map. For a
+/// rectangular final map see [`zoomout_rectangular`].
 ///
 /// # Errors
-/// [`Error::InvalidParameter`] for `step = 0`, `step2 = 0`, or final sizes below the initial
-/// ones, [`Error::BasisTooSmall`] when a basis has fewer functions than its final size.
+/// [`Error::InvalidParameter`] for `step = 0` or `k_max` below an initial size,
+/// [`Error::BasisTooSmall`] when a basis has fewer than `k_max` functions.
 pub fn zoomout(
     C_12: &FunctionalMap,
     basis1: &ShapeBasis<'_>,
     basis2: &ShapeBasis<'_>,
     config: &ZoomOutConfig,
 ) -> Result<(FunctionalMap, PointMap, ZoomOutInfo)> {
-    let schedule = Schedule::new(C_12, config)?;
+    let schedule = Schedule::new(C_12, config, None)?;
+    zoomout_with(C_12, basis1, basis2, config, &schedule)
+}
+
+/// Rectangular ZoomOut (k1 ≠ k2, e.g. for partial shapes, ZoomOut §5.2.5): the columns grow
+/// by `config.step` up to `config.k_max`, the rows by `rect.step2` up to `rect.k2_max`, each
+/// clamped at its maximum, until both are reached. Otherwise as [`zoomout`].
+///
+/// # Errors
+/// As [`zoomout`]; [`Error::InvalidParameter`] for `step2 = 0` or `k2_max` below the initial
+/// k2.
+pub fn zoomout_rectangular(
+    C_12: &FunctionalMap,
+    basis1: &ShapeBasis<'_>,
+    basis2: &ShapeBasis<'_>,
+    config: &ZoomOutConfig,
+    rect: &RectangularZoomOut,
+) -> Result<(FunctionalMap, PointMap, ZoomOutInfo)> {
+    let schedule = Schedule::new(C_12, config, Some(rect))?;
+    zoomout_with(C_12, basis1, basis2, config, &schedule)
+}
+
+fn zoomout_with(
+    C_12: &FunctionalMap,
+    basis1: &ShapeBasis<'_>,
+    basis2: &ShapeBasis<'_>,
+    config: &ZoomOutConfig,
+    schedule: &Schedule,
+) -> Result<(FunctionalMap, PointMap, ZoomOutInfo)> {
     let Phi1 = basis1.leading(schedule.k1_max, 1)?;
     let Phi2 = basis2.leading(schedule.k2_max, 2)?;
     let A2Phi2 = basis2.mass_times(Phi2);
@@ -212,7 +244,7 @@ pub fn zoomout(
 /// # Errors
 /// As [`zoomout`]; [`Error::SampleOutOfRange`] for a sample that is not a vertex,
 /// [`Error::Empty`] for no sample, [`Error::TooFewSamples`] when `samples2` has fewer than
-/// `k2_max` vertices, [`Error::NotPositiveDefinite`] when the sampled basis is rank deficient.
+/// `k_max` vertices, [`Error::NotPositiveDefinite`] when the sampled basis is rank deficient.
 pub fn zoomout_sampled(
     C_12: &FunctionalMap,
     basis1: &ShapeBasis<'_>,
@@ -221,7 +253,7 @@ pub fn zoomout_sampled(
     samples2: &[u32],
     config: &ZoomOutConfig,
 ) -> Result<(FunctionalMap, PointMap, ZoomOutInfo)> {
-    let schedule = Schedule::new(C_12, config)?;
+    let schedule = Schedule::new(C_12, config, None)?;
     let Phi1 = basis1.leading(schedule.k1_max, 1)?;
     let Phi2 = basis2.leading(schedule.k2_max, 2)?;
     let (n1, n2) = (basis1.n_vertices(), basis2.n_vertices());
@@ -313,15 +345,15 @@ struct Schedule {
 }
 
 impl Schedule {
-    fn new(C_12: &FunctionalMap, config: &ZoomOutConfig) -> Result<Self> {
-        let step2 = config.step2.unwrap_or(config.step);
+    fn new(C_12: &FunctionalMap, config: &ZoomOutConfig, rect: Option<&RectangularZoomOut>) -> Result<Self> {
+        let step2 = rect.map_or(config.step, |r| r.step2);
         if config.step == 0 {
             return Err(Error::InvalidParameter { name: "step", value: 0.0, expected: "a step ≥ 1" });
         }
         if step2 == 0 {
             return Err(Error::InvalidParameter { name: "step2", value: 0.0, expected: "a step ≥ 1" });
         }
-        let k2_max = config.k2_max.unwrap_or(config.k_max);
+        let k2_max = rect.map_or(config.k_max, |r| r.k2_max);
         if config.k_max < C_12.k1() {
             return Err(Error::InvalidParameter {
                 name: "k_max",

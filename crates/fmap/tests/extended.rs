@@ -9,8 +9,9 @@ use opsurf_fem_operators::{MassKind, mass};
 use opsurf_fmap::operators::{multiplication_operators, orientation_operators};
 use opsurf_fmap::{
     Error, FitConfig, FitSolver, FpsMetric, FunctionalMap, LaplacianMask, Orientation, P2pMethod, PointMap,
-    PreciseConfig, PrecisePointMap, ShapeBasis, ZoomOutConfig, farthest_point_sampling, fit, fit_with_meshes,
-    fmap_to_p2p, fmap_to_p2p_precise, p2p_to_fmap, p2p_to_fmap_precise, zoomout, zoomout_sampled,
+    PreciseConfig, PrecisePointMap, RectangularZoomOut, ShapeBasis, ZoomOutConfig, farthest_point_sampling,
+    fit, fit_with_meshes, fmap_to_p2p, fmap_to_p2p_precise, p2p_to_fmap, p2p_to_fmap_precise, zoomout,
+    zoomout_rectangular, zoomout_sampled,
 };
 use opsurf_mesh_io::TriMesh;
 use opsurf_mesh_io::generate::{grid, icosphere, perturbed_icosphere};
@@ -463,9 +464,9 @@ fn sampled_and_rectangular_zoomout_keep_the_ground_truth() {
     assert!(wrong < mesh.n_vertices() / 10);
     // Rectangular ZoomOut: k1 8 → 30 by 2, k2 10 → 36 by 3, from the rectangular ground truth.
     let C0 = p2p_to_fmap(&T_gt, &b1, &b2, 8, 10).unwrap();
-    let config =
-        ZoomOutConfig { k_max, step: 2, k2_max: Some(36), step2: Some(3), ..ZoomOutConfig::default() };
-    let (C, T, info) = zoomout(&C0, &b1, &b2, &config).unwrap();
+    let config = ZoomOutConfig { k_max, step: 2, ..ZoomOutConfig::default() };
+    let rows = RectangularZoomOut { k2_max: 36, step2: 3 };
+    let (C, T, info) = zoomout_rectangular(&C0, &b1, &b2, &config, &rows).unwrap();
     assert_eq!(T, T_gt);
     assert_eq!((C.k2(), C.k1()), (36, 30));
     let C_gt = p2p_to_fmap(&T_gt, &b1, &b2, 30, 36).unwrap();
@@ -474,8 +475,12 @@ fn sampled_and_rectangular_zoomout_keep_the_ground_truth() {
     // Too few samples for the final size.
     assert!(matches!(
         zoomout_sampled(&C0, &b1, &b2, &samples1, &samples2[..20], &config),
-        Err(Error::TooFewSamples { samples: 20, k2: 36 })
+        Err(Error::TooFewSamples { samples: 20, k2: 30 })
     ));
+    // The square schedule also accepts a rectangular start (both sizes grow to k_max).
+    let (C, T, _) = zoomout(&C0, &b1, &b2, &config).unwrap();
+    assert_eq!((C.k2(), C.k1()), (k_max, k_max));
+    assert_eq!(T, T_gt);
 }
 
 #[test]

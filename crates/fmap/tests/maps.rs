@@ -296,7 +296,7 @@ fn zoomout_from_the_ground_truth_is_a_fixed_point() {
     let (b1, b2) = (s1.view(), s2.view());
     let T_gt = PointMap::new(gt.clone(), mesh.n_vertices()).unwrap();
     let C0 = p2p_to_fmap(&T_gt, &b1, &b2, k0, k0).unwrap();
-    let config = ZoomOutConfig { k_max, step: 4, method: P2pMethod::Standard, ..ZoomOutConfig::default() };
+    let config = ZoomOutConfig { k_max, step: 4, method: P2pMethod::Standard };
     let (C, T, info) = zoomout(&C0, &b1, &b2, &config).unwrap();
     assert_eq!(T.T_21(), &gt[..], "{} vertices differ", T.count_differences(&T_gt));
     assert_eq!((C.k1(), C.k2()), (k_max, k_max));
@@ -309,7 +309,7 @@ fn zoomout_from_the_ground_truth_is_a_fixed_point() {
         assert_eq!(it.changed_vertices, if t == 0 { mesh.n_vertices() } else { 0 });
     }
     // A schedule whose last step is shorter (8 → 12 → 15) and the adjoint conversion.
-    let config = ZoomOutConfig { k_max: 15, step: 4, method: P2pMethod::Adjoint, ..ZoomOutConfig::default() };
+    let config = ZoomOutConfig { k_max: 15, step: 4, method: P2pMethod::Adjoint };
     let (C, T, info) = zoomout(&C0, &b1, &b2, &config).unwrap();
     assert_eq!(info.iterations.iter().map(|it| it.k).collect::<Vec<_>>(), vec![8, 12]);
     assert_eq!((C.k1(), C.k2()), (15, 15));
@@ -346,8 +346,12 @@ fn invalid_inputs_are_errors() {
     ));
     let rect = FunctionalMap::new(Mat::identity(4, 3)).unwrap();
     assert!(matches!(zoomout(&rect, &b, &b, &ZoomOutConfig::default()), Err(Error::BasisTooSmall { .. })));
-    let shrink = ZoomOutConfig { k_max: 5, k2_max: Some(3), ..ZoomOutConfig::default() };
-    assert!(matches!(zoomout(&rect, &b, &b, &shrink), Err(Error::InvalidParameter { name: "k2_max", .. })));
+    let shrink = ZoomOutConfig { k_max: 5, ..ZoomOutConfig::default() };
+    let rows = opsurf_fmap::RectangularZoomOut { k2_max: 3, step2: 1 };
+    assert!(matches!(
+        opsurf_fmap::zoomout_rectangular(&rect, &b, &b, &shrink, &rows),
+        Err(Error::InvalidParameter { name: "k2_max", .. })
+    ));
     let sq = FunctionalMap::identity(4).unwrap();
     let config = ZoomOutConfig { k_max: 6, step: 0, ..ZoomOutConfig::default() };
     assert!(matches!(zoomout(&sq, &b, &b, &config), Err(Error::InvalidParameter { name: "step", .. })));

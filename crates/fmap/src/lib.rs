@@ -51,7 +51,7 @@
 //! k2(k1 − 1), assembled densely (Kronecker form, one GEMM for the cross terms) and factored,
 //! or solved matrix-free by conjugate gradients preconditioned with its exact row blocks.
 //!
-//! //! **ICP** ([`icp`]): alternate `T_21 ← NN(Φ2, Φ1 C_12ᵀ)`, `C' ← Φ2ᵀ A2 Π_21 Φ1`, and the
+//! **ICP** ([`icp`]): alternate `T_21 ← NN(Φ2, Φ1 C_12ᵀ)`, `C' ← Φ2ᵀ A2 Π_21 Φ1`, and the
 //! orthogonal projection `C_12 ← U I Vᵀ` of the SVD `C' = U Σ Vᵀ` (spec §2.6).
 //!
 //! **ZoomOut** ([`zoomout`]): from a k0 × k0 map, at each size k convert to a point map with

@@ -184,4 +184,22 @@ fn main() {
     let t = Instant::now();
     let T = fmap_to_p2p(&C, &b1, &b2, P2pMethod::Standard).unwrap();
     report("vertex map of the ZoomOut C (k = 100)", &T, t.elapsed().as_secs_f64());
+    // Exact geodesic evaluation of the final map on all ground-truth rows (radius-bounded
+    // propagation: cheap when the errors are small).
+    let t = Instant::now();
+    let exact1 = SurfaceDistances::exact(&mesh1).unwrap();
+    let e = map_geodesic_errors(&T, &gt_all, &exact1, None).unwrap();
+    let t_exact = t.elapsed();
+    let t = Instant::now();
+    let h = map_geodesic_errors(&T, &gt_all, &dist1, None).unwrap();
+    println!(
+        "all {} rows ({} sources): exact mean {:.4} in {:.2?} ({} unbounded reruns), heat mean {:.4} in {:.2?}",
+        gt_all.len(),
+        e.query.n_sources,
+        e.mean,
+        t_exact,
+        e.query.n_unbounded_reruns,
+        h.mean,
+        t.elapsed()
+    );
 }

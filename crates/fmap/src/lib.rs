@@ -100,10 +100,12 @@
 //!
 //! # Current limitations
 //!
-//! * Exact geodesic evaluation costs about 0.1 s per distinct ground-truth source on a
-//!   5k-vertex TOSCA mesh here (a full `.vts` evaluation is minutes); the heat method is about
-//!   15× faster and within 1% of the exact mean error there. Errors of precise (barycentric)
-//!   maps interpolate the distance field of the true image linearly in the image triangle.
+//! * Exact geodesic evaluation costs up to ~0.1 s per distinct ground-truth source on a
+//!   5k-vertex TOSCA mesh on this (shared, loaded) machine when the errors are large; the
+//!   radius-bounded propagation makes it ~7× cheaper for a good map (all 5,000 `.vts` rows of
+//!   cat0 ↔ cat1 after ZoomOut: 40 s exact, 22 s heat, means 0.0386 and 0.0373). Errors of
+//!   precise (barycentric) maps interpolate the distance field of the true image linearly in
+//!   the image triangle.
 //! * The precise conversion searches the triangles around the 8 nearest vertices only (see
 //!   [`fmap_to_p2p_precise`]): exact in practice, not guaranteed.
 //! * The dense general solve needs `(k1 k2)²` memory (3600² doubles = 100 MB at the default

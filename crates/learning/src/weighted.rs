@@ -233,7 +233,7 @@ pub fn loss_and_gradient(
         }
     }
     check_weights(w, p)?;
-    let parts: Vec<Result<(Mat<f64>, f64, Vec<f64>)>> =
+    let parts: Vec<Result<PairSolution>> =
         pairs.par_iter().enumerate().map(|(i, pair)| solve_pair(i, pair, w, config, true)).collect();
     let m = pairs.len() as f64;
     let mut gradient: Vec<f64> = w.iter().map(|&wq| 2.0 * rho * wq).collect();
@@ -250,6 +250,9 @@ pub fn loss_and_gradient(
     Ok(LossEvaluation { loss, gradient, pair_errors })
 }
 
+/// A pair's map, its squared error and its (unscaled) gradient.
+type PairSolution = (Mat<f64>, f64, Vec<f64>);
+
 /// Solves one pair; with `adjoint`, also `‖C − X‖²` and the gradient of it (unscaled).
 fn solve_pair(
     index: usize,
@@ -257,7 +260,7 @@ fn solve_pair(
     w: &[f64],
     config: &WeightedConfig,
     adjoint: bool,
-) -> Result<(Mat<f64>, f64, Vec<f64>)> {
+) -> Result<PairSolution> {
     let (k1, k2, p) = (pair.k1(), pair.k2(), pair.n_descriptors());
     let m = k1 - 1;
     let P1 = pair.P1.as_ref();

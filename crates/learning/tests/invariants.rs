@@ -2,6 +2,8 @@
 //! generated meshes (perturbed icospheres sharing one connectivity, so the ground truth is the
 //! identity).
 
+#![allow(clippy::unwrap_used)]
+
 use faer::Mat;
 use opsurf_fem_operators::{MassKind, mass};
 use opsurf_fmap::{FitConfig, ShapeBasis, fit};

@@ -5,6 +5,8 @@
 //! The larger protocol (both families, ZoomOut, confidence correlation) runs in
 //! `cargo xtask verify`.
 
+#![allow(clippy::unwrap_used)]
+
 use opsurf_fem_operators::{MassKind, mass};
 use opsurf_learning::{
     Correspondences, DescriptorRecipe, LearnConfig, PairProblem, PreparedShape, TrainConfig, WeightedConfig,

@@ -135,6 +135,8 @@ fn uniform_weights_give_the_unweighted_fit() {
         ShapeBasis::from_basis(&s1.basis, s1.A.as_ref()).unwrap(),
         ShapeBasis::from_basis(&s2.basis, s2.A.as_ref()).unwrap(),
     );
+    // Other terms of the fmap crate (added later) keep their defaults, which are off.
+    #[allow(clippy::needless_update)]
     let fc = FitConfig {
         k1: KF,
         k2: KF,
@@ -142,6 +144,7 @@ fn uniform_weights_give_the_unweighted_fit() {
         laplacian_weight: mu,
         ridge: 1e-8,
         normalize_descriptors: true,
+        ..FitConfig::default()
     };
     let (reference, _) = fit(&b1, &b2, F1.as_ref(), F2.as_ref(), &fc).unwrap();
     let R = reference.C_12();

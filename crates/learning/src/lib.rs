@@ -80,6 +80,10 @@
 //!   shape is matched to that reference only. Learned weights alone transfer to any pair.
 //! * Only descriptor preservation + Laplacian commutativity enter `C(w)` (no commutativity with
 //!   descriptor operators, no orientation term).
+//! * On near-isometric pairs (TOSCA cat) the loss `‖C(w) − X‖²` drives the simplex weights onto
+//!   one or two descriptors (the Laplacian term then shapes most of C); `ρ ‖w‖²` spreads them
+//!   but changed the held-out error little in our runs.
+//! * The per-point confidence correlates only weakly (negatively) with the per-point error.
 //! * Ground-truth maps from sparse correspondences are fitted by unweighted least squares on the
 //!   corresponded vertices.
 

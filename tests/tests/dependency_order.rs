@@ -152,8 +152,7 @@ fn the_checker_catches_each_kind_of_violation() {
     // viz beyond mesh-io, or used by a library crate.
     let viz_up = parse("[package]\nname = \"opsurf-viz\"\n[dependencies]\nopsurf-fmap = \"0.1\"\n");
     assert!(violations(&viz_up)[0].contains("only on opsurf-mesh-io"));
-    let viz_used =
-        parse("[package]\nname = \"opsurf-fmap\"\n[dev-dependencies]\nopsurf-viz = \"0.1\"\n");
+    let viz_used = parse("[package]\nname = \"opsurf-fmap\"\n[dev-dependencies]\nopsurf-viz = \"0.1\"\n");
     assert!(violations(&viz_used)[0].contains("only the tools on top"));
     // An unlisted crate.
     let unlisted = parse("[package]\nname = \"opsurf-newthing\"\n");

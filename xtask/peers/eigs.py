@@ -5,6 +5,10 @@ pyFM does), with W = -libigl cotmatrix and A the barycentric lumped mass, on the
 tori of benches/lib.rs  <->  opsurf eigs_k100/<size>.
 
 Prints a JSON list of {peer, variant, compare, size, median_ns, runs} on stdout.
+
+Single-problem mode (next to `cargo run --release -p opsurf-spectral --example eigs_timing`):
+`python xtask/peers/eigs.py --mesh MESH|torus:50k|torus:200k -k 100 [--out-evals FILE]` times one
+eigsh call (no warm-up) on that mesh and prints one JSON object.
 """
 
 import argparse
@@ -27,7 +31,13 @@ def main():
     ap.add_argument("--sizes", default=None)
     ap.add_argument("--shared", default=None)
     ap.add_argument("--workdir", default=None)
+    ap.add_argument("--mesh", default=None, help="single-problem mode: a mesh file or torus:<size>")
+    ap.add_argument("-k", type=int, default=K)
+    ap.add_argument("--out-evals", default=None)
     args = ap.parse_args()
+    if args.mesh is not None:
+        single(args)
+        return
     wanted = None if args.sizes is None else {s.strip() for s in args.sizes.split(",")}
     out = []
     try:
@@ -49,6 +59,32 @@ def main():
                         size=label, median_ns=median * 1e9, runs=runs))
     json.dump(out, sys.stdout, indent=1)
     print()
+
+
+def single(args):
+    """Times one eigsh call on one mesh (lumped barycentric mass, sigma = -0.01)."""
+    import time
+
+    import igl
+    import numpy as np
+    import scipy.sparse.linalg as sla
+
+    if args.mesh.startswith("torus:"):
+        label = args.mesh.split(":", 1)[1]
+        (nu, nv), = [(a, b) for (lab, a, b) in TORI if lab == label]
+        V, F = torus(RADII[0], RADII[1], nu, nv)
+    else:
+        V, F = igl.read_triangle_mesh(args.mesh)
+    W = (-igl.cotmatrix(V, F)).tocsc()
+    A = igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_BARYCENTRIC).tocsc()
+    t0 = time.perf_counter()
+    evals, _ = sla.eigsh(W, k=args.k, M=A, sigma=-0.01)
+    wall = time.perf_counter() - t0
+    evals = np.sort(evals)
+    if args.out_evals:
+        np.savetxt(args.out_evals, evals, fmt="%.17e")
+    print(json.dumps(dict(peer="scipy eigsh", source=args.mesh, n=len(V), k=args.k, wall_s=round(wall, 3),
+                          lambda_k=float(evals[-1]))))
 
 
 if __name__ == "__main__":

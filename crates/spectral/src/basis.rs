@@ -43,8 +43,11 @@ impl Mass<'_> {
 pub enum Shift {
     /// `σ = −c · 4π / area`, with `area = 1ᵀ A 1`: a shift that scales like the eigenvalues
     /// (`λ ∝ 1/area`), equal to `−c` on the unit sphere (whose `λ₂ = 2`).
-    /// The default is `Relative(0.01)`, which is within a factor two of pyFM's fixed `−0.01` on
-    /// meshes of area 6–25.
+    /// The default is `Relative(1.0)`: far enough from 0 that `W − σA` stays well conditioned
+    /// (measured on TOSCA michael11, area ≈ 1.6·10⁴: `Relative(0.01)` put the null mode's
+    /// `θ = 1/(λ − σ)` 10³ times above the others and left scaled residuals up to 9·10⁻¹⁰,
+    /// `Relative(1.0)` gives 6·10⁻¹¹ with the same number of solves), and close enough that the
+    /// convergence of the wanted pairs does not slow down.
     Relative(f64),
     /// A fixed shift `σ` (must be negative), e.g. `Absolute(-0.01)` to mimic pyFM / scipy.
     Absolute(f64),
@@ -69,7 +72,7 @@ pub type ProgressFn = Arc<dyn Fn(&Progress) + Send + Sync>;
 /// Options of [`crate::eigs`] and [`crate::laplacian_basis`].
 #[derive(Clone)]
 pub struct EigsOptions {
-    /// The shift `σ < 0` (default `Shift::Relative(0.01)`).
+    /// The shift `σ < 0` (default `Shift::Relative(1.0)`).
     pub shift: Shift,
     /// Convergence tolerance relative to each Ritz value, as ARPACK: a pair converged when
     /// `‖OP y − θ y‖_A ≤ tol · θ` (default `1e-13`, which gives scaled residuals of the
@@ -79,7 +82,7 @@ pub struct EigsOptions {
     /// eigenvalue multiplicity (e.g. the number of connected components). Larger blocks make
     /// each solve more efficient but need more Krylov vectors in total.
     pub block_size: usize,
-    /// Maximum number of basis columns before a thick restart (`None`: `4k`, at least
+    /// Maximum number of basis columns before a thick restart (`None`: `⌈2.5 k⌉`, at least
     /// `k + 4·block_size`, at most `n`); memory is about `n × basis_size` doubles.
     /// Must be at least `k + 2·block_size`.
     pub basis_size: Option<usize>,
@@ -102,7 +105,7 @@ pub struct EigsOptions {
 impl Default for EigsOptions {
     fn default() -> Self {
         Self {
-            shift: Shift::Relative(0.01),
+            shift: Shift::Relative(1.0),
             tol: 1e-13,
             block_size: 8,
             basis_size: None,

@@ -70,8 +70,8 @@
 //!   `φ_1 = +1/√area`). Within a repeated eigenvalue the basis of the eigenspace is arbitrary
 //!   but deterministic: compare eigenvectors as subspaces.
 //! * Scaling: W is scale-invariant and A ∝ s² under `x ↦ s x`, so `λ ∝ 1/s²`, `φ ∝ 1/s`
-//!   (eigenvalues scale like 1/area). The default shift `Shift::Relative(0.01)` follows this
-//!   scaling (`σ = −0.01 · 4π/area`); `Shift::Absolute(-0.01)` reproduces pyFM / scipy.
+//!   (eigenvalues scale like 1/area). The default shift `Shift::Relative(1.0)` follows this
+//!   scaling (`σ = −4π/area`); `Shift::Absolute(-0.01)` reproduces pyFM / scipy.
 //! * Results are deterministic for a given input, options and thread count
 //!   (`EigsOptions::par`); with more threads, the solves are split by columns and the GEMMs by
 //!   rows, each part sequential, with fixed-order reductions.

@@ -55,7 +55,7 @@ pub(crate) struct LanczosResult {
 /// not fit (`k + 2b > n`).
 pub(crate) fn sizes(n: usize, k: usize, options: &EigsOptions) -> Option<(usize, usize)> {
     let b = options.block_size.max(1);
-    let m = options.basis_size.unwrap_or((4 * k).max(k + 4 * b)).min(n);
+    let m = options.basis_size.unwrap_or((5 * k).div_ceil(2).max(k + 4 * b)).min(n);
     (m >= k + 2 * b).then_some((b, m))
 }
 
@@ -111,6 +111,7 @@ pub(crate) fn block_lanczos(
     let mut H2 = Mat::<f64>::zeros(m_max, b);
     let mut T = Mat::<f64>::zeros(m_max, m_max);
     let mut R = Mat::<f64>::zeros(b, b);
+    let mut qr = QrWork::new(n, b);
     let mut aw_col = vec![0.0; n];
     let mut pre_norm = vec![0.0; b];
     let mut norm_before = vec![0.0; b];
@@ -134,6 +135,7 @@ pub(crate) fn block_lanczos(
             mass,
             &mut rng,
             R.as_mut(),
+            &mut qr,
             &mut aw_col,
             par,
         )?;
@@ -226,6 +228,7 @@ pub(crate) fn block_lanczos(
                 mass,
                 &mut rng,
                 R.as_mut(),
+                &mut qr,
                 &mut aw_col,
                 par,
             )?;
@@ -310,26 +313,38 @@ pub(crate) fn block_lanczos(
     }
 }
 
-/// Runs `f(first_row, rows)` on `threads` contiguous row chunks of `M`, concurrently when
+/// Row chunks per thread of the parallel GEMMs: more chunks than threads, so that a thread
+/// descheduled by a busy machine delays only a small task while the others take the rest
+/// (rayon's work stealing). The chunks depend only on the thread count: deterministic.
+const CHUNKS_PER_THREAD: usize = 4;
+
+/// Rows of the sub-chunks summed by [`gemm_tn`] (a chunk of V and X that stays in cache:
+/// measured 1.5× faster than one product over all rows for b = 8).
+const TN_ROWS: usize = 256;
+
+/// The contiguous row ranges `(first_row, rows)` of `n` rows for `threads` threads.
+fn row_ranges(n: usize, threads: usize) -> Vec<(usize, usize)> {
+    let parts = if threads <= 1 || n < 1024 * threads { 1 } else { CHUNKS_PER_THREAD * threads };
+    let chunk = n.div_ceil(parts).max(1);
+    (0..n).step_by(chunk).map(|r0| (r0, chunk.min(n - r0))).collect()
+}
+
+/// Runs `f(first_row, rows)` on the row chunks of [`row_ranges`], concurrently when
 /// `threads > 1` (each chunk's work is sequential, so the result does not depend on timing).
 fn for_row_chunks<F>(M: MatMut<'_, f64>, threads: usize, f: F)
 where
     F: Fn(usize, MatMut<'_, f64>) + Sync,
 {
-    let n = M.nrows();
-    if threads <= 1 || n < 2 * threads {
+    let ranges = row_ranges(M.nrows(), threads);
+    if ranges.len() <= 1 {
         f(0, M);
         return;
     }
-    let chunk = n.div_ceil(threads);
-    let mut parts = Vec::with_capacity(threads);
+    let mut parts = Vec::with_capacity(ranges.len());
     let mut rest = M;
-    let mut r0 = 0;
-    while rest.nrows() > 0 {
-        let rows = chunk.min(rest.nrows());
+    for &(r0, rows) in &ranges {
         let (head, tail) = rest.split_at_row_mut(rows);
         parts.push((r0, head));
-        r0 += rows;
         rest = tail;
     }
     let f = &f;
@@ -340,31 +355,35 @@ where
     });
 }
 
-/// `out = Vᵀ X` (V n × c, X n × b): partial products over row chunks, one per thread, summed
-/// in chunk order (deterministic for a given thread count).
-pub(crate) fn gemm_tn(mut out: MatMut<'_, f64>, V: MatRef<'_, f64>, X: MatRef<'_, f64>, threads: usize) {
+/// `out = Σ_chunks V_cᵀ X_c` over consecutive row sub-chunks of [`TN_ROWS`] rows, in order.
+fn gemm_tn_seq(mut out: MatMut<'_, f64>, V: MatRef<'_, f64>, X: MatRef<'_, f64>) {
     let n = V.nrows();
-    if threads <= 1 || n < 4096 {
-        matmul(out, Accum::Replace, V.transpose(), X, 1.0, Par::Seq);
+    let mut r0 = 0;
+    let mut accum = Accum::Replace;
+    if n == 0 {
+        out.fill(0.0);
+    }
+    while r0 < n {
+        let rows = TN_ROWS.min(n - r0);
+        matmul(out.rb_mut(), accum, V.subrows(r0, rows).transpose(), X.subrows(r0, rows), 1.0, Par::Seq);
+        accum = Accum::Add;
+        r0 += rows;
+    }
+}
+
+/// `out = Vᵀ X` (V n × c, X n × b): partial products over the row chunks of [`row_ranges`],
+/// summed in chunk order (deterministic for a given thread count).
+pub(crate) fn gemm_tn(mut out: MatMut<'_, f64>, V: MatRef<'_, f64>, X: MatRef<'_, f64>, threads: usize) {
+    let ranges = row_ranges(V.nrows(), threads);
+    if ranges.len() <= 1 {
+        gemm_tn_seq(out, V, X);
         return;
     }
     let (c, b) = (V.ncols(), X.ncols());
-    let chunk = n.div_ceil(threads);
-    let mut partials: Vec<Mat<f64>> = (0..threads).map(|_| Mat::zeros(c, b)).collect();
+    let mut partials: Vec<Mat<f64>> = ranges.iter().map(|_| Mat::zeros(c, b)).collect();
     rayon::scope(|s| {
-        for (t, part) in partials.iter_mut().enumerate() {
-            let r0 = (t * chunk).min(n);
-            let rows = chunk.min(n - r0);
-            s.spawn(move |_| {
-                matmul(
-                    part.as_mut(),
-                    Accum::Replace,
-                    V.submatrix(r0, 0, rows, c).transpose(),
-                    X.submatrix(r0, 0, rows, b),
-                    1.0,
-                    Par::Seq,
-                );
-            });
+        for (part, &(r0, rows)) in partials.iter_mut().zip(&ranges) {
+            s.spawn(move |_| gemm_tn_seq(part.as_mut(), V.subrows(r0, rows), X.subrows(r0, rows)));
         }
     });
     out.copy_from(&partials[0]);
@@ -404,6 +423,22 @@ fn compress(V: MatMut<'_, f64>, m: usize, S: MatRef<'_, f64>, threads: usize) {
     });
 }
 
+/// Preallocated buffers of [`block_qr`] (allocated once per solve, not once per step).
+struct QrWork {
+    /// A times the block (n × b).
+    AX: Mat<f64>,
+    /// The two Cholesky QR factors and the Gram matrix (b × b).
+    R1: Mat<f64>,
+    R2: Mat<f64>,
+    G: Mat<f64>,
+}
+
+impl QrWork {
+    fn new(n: usize, b: usize) -> Self {
+        Self { AX: Mat::zeros(n, b), R1: Mat::zeros(b, b), R2: Mat::zeros(b, b), G: Mat::zeros(b, b) }
+    }
+}
+
 /// A-orthonormalises the block `Wb` (already A-orthogonal to `basis`) into `out`, so that
 /// `Wb = out · R` with R upper triangular: Cholesky QR twice (two b × b Gram matrices through
 /// GEMM) when the block is well conditioned, else modified Gram–Schmidt ([`mgs_qr`]).
@@ -416,17 +451,15 @@ fn block_qr(
     mass: &MassOp<'_>,
     rng: &mut SplitMix64,
     mut R: MatMut<'_, f64>,
+    work: &mut QrWork,
     aw: &mut [f64],
     par: Par,
 ) -> Result<()> {
-    let b = Wb.ncols();
     out.copy_from(Wb);
-    let mut AX = Mat::<f64>::zeros(Wb.nrows(), b);
-    let mut R1 = Mat::<f64>::zeros(b, b);
-    let mut R2 = Mat::<f64>::zeros(b, b);
     let threads = par.degree().max(1);
-    let ok = cholqr_pass(out.rb_mut(), &mut AX, mass, &mut R1, pre_norm, threads)
-        && cholqr_pass(out.rb_mut(), &mut AX, mass, &mut R2, &[], threads);
+    let QrWork { AX, R1, R2, G } = work;
+    let ok = cholqr_pass(out.rb_mut(), AX, mass, R1, G, pre_norm, threads)
+        && cholqr_pass(out.rb_mut(), AX, mass, R2, G, &[], threads);
     if ok {
         matmul(R.rb_mut(), Accum::Replace, R2.as_ref(), R1.as_ref(), 1.0, Par::Seq);
         return Ok(());
@@ -442,12 +475,12 @@ fn cholqr_pass(
     AX: &mut Mat<f64>,
     mass: &MassOp<'_>,
     R: &mut Mat<f64>,
+    G: &mut Mat<f64>,
     pre_norm: &[f64],
     threads: usize,
 ) -> bool {
     let b = X.ncols();
     mass.apply(X.rb(), AX.as_mut(), Par::Seq);
-    let mut G = Mat::<f64>::zeros(b, b);
     gemm_tn(G.as_mut(), X.rb(), AX.as_ref(), threads);
     let d: Vec<f64> = (0..b).map(|i| G[(i, i)].max(0.0).sqrt()).collect();
     for i in 0..b {

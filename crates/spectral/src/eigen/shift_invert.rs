@@ -1,48 +1,83 @@
 //! The shift-invert operator: a sparse Cholesky factor of `K = W − σA` and multi-RHS solves.
 //!
 //! `K` is assembled once (lower triangle only), analysed once (AMD ordering, supernodal or
-//! simplicial structure chosen by faer) and factorised once; every Lanczos step then solves
-//! `K X = B` for a block of right-hand sides.
-//! With `Par::Rayon(t)`, `t > 1`, a block of at least 8·t columns is split in `t` column chunks
-//! solved concurrently, each sequentially: the triangular solves of one narrow block scale
-//! poorly across threads, while independent column chunks do not wait on each other. Narrower
-//! blocks are solved on one thread (measured: 4-column chunks cost more per column than the
-//! second thread saves).
+//! simplicial structure chosen by faer) and factorised once by faer. The factor is then copied
+//! into a compact column-compressed lower triangle `L` (diagonal first in each column, 32-bit
+//! row indices, the explicit zeros of supernodal diagonal blocks dropped) and faer's copy is
+//! freed.
+//!
+//! Solves `K X = B` are done by this module on groups of [`GROUP`] right-hand sides stored
+//! row-major (the `GROUP` values of one unknown contiguous): each entry `l_ij` of the factor
+//! is read once per group and applied to a whole row of `GROUP` values by one vector
+//! operation, instead of once per right-hand side. Measured on a 52k-vertex mesh this is
+//! several times faster per right-hand side than faer's column-major simplicial and supernodal
+//! solves on blocks of 8–32 columns. The arithmetic is exactly the forward and backward
+//! substitution, in a fixed order: results do not depend on threads.
+//!
+//! With `Par::Rayon(t)`, `t > 1`, the groups are solved concurrently (one sequential task per
+//! group: independent tasks that never wait on each other); a block of fewer than two full
+//! groups is split into groups of [`HALF`] columns so that two threads still have work.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::reborrow::ReborrowMut;
-use faer::sparse::linalg::cholesky::{LltRef, SymbolicCholesky, factorize_symbolic_cholesky};
+use faer::sparse::linalg::SupernodalThreshold;
+use faer::sparse::linalg::cholesky::{
+    CholeskySymbolicParams, SymbolicCholeskyRaw, factorize_symbolic_cholesky,
+};
 use faer::sparse::{SparseColMat, SparseColMatRef, SymbolicSparseColMat};
-use faer::{Conj, MatMut, Par, Side};
+use faer::{MatMut, Par, Side};
 
 use super::MassOp;
 use crate::{Error, Result};
 
-/// Minimum number of right-hand sides per concurrently solved column chunk.
-const MIN_CHUNK: usize = 8;
+/// Right-hand sides per group of the row-major solve.
+pub(crate) const GROUP: usize = 8;
+/// Narrower groups used to give every thread work on small blocks.
+const HALF: usize = 4;
 
 /// A factorised `K = W − σA` ready for repeated block solves.
 pub(crate) struct ShiftInvert {
-    symbolic: SymbolicCholesky<usize>,
-    values: Vec<f64>,
-    chunks: usize,
-    buffers: Vec<MemBuffer>,
-    buffer_cols: usize,
+    /// `perm[i]`: the original index of the i-th unknown of the factor's ordering.
+    perm: Vec<u32>,
+    /// Column pointers of `L` (n + 1).
+    col_ptr: Vec<usize>,
+    /// Row indices of `L`, diagonal first in each column.
+    row_idx: Vec<u32>,
+    /// Values of `L`.
+    val: Vec<f64>,
+    threads: usize,
+    /// Row-major work buffers, one per concurrent group.
+    work: Vec<Vec<f64>>,
 }
 
 impl ShiftInvert {
-    /// Assembles and factorises `W − σA`.
+    /// Assembles and factorises `W − σA` (faer chooses simplicial or supernodal).
     pub(crate) fn new(
         W: SparseColMatRef<'_, usize, f64>,
         mass: &MassOp<'_>,
         sigma: f64,
         par: Par,
     ) -> Result<Self> {
-        let K = assemble_lower(W, mass, sigma)?;
+        Self::with_threshold(W, mass, sigma, par, SupernodalThreshold::AUTO)
+    }
+
+    /// [`ShiftInvert::new`] with faer's simplicial/supernodal choice forced or automatic.
+    fn with_threshold(
+        W: SparseColMatRef<'_, usize, f64>,
+        mass: &MassOp<'_>,
+        sigma: f64,
+        par: Par,
+        threshold: SupernodalThreshold,
+    ) -> Result<Self> {
+        let n = W.ncols();
         let fail = |reason: String| Error::Factorization { sigma, reason };
-        let symbolic =
-            factorize_symbolic_cholesky(K.symbolic(), Side::Lower, Default::default(), Default::default())
-                .map_err(|e| fail(format!("{e:?}")))?;
+        if n > u32::MAX as usize {
+            return Err(fail(format!("{n} unknowns exceed the 32-bit indices of the factor")));
+        }
+        let K = assemble_lower(W, mass, sigma)?;
+        let params =
+            CholeskySymbolicParams { supernodal_flop_ratio_threshold: threshold, ..Default::default() };
+        let symbolic = factorize_symbolic_cholesky(K.symbolic(), Side::Lower, Default::default(), params)
+            .map_err(|e| fail(format!("{e:?}")))?;
         let mut values = Vec::new();
         values
             .try_reserve_exact(symbolic.len_val())
@@ -61,46 +96,171 @@ impl ShiftInvert {
                 Default::default(),
             )
             .map_err(|e| fail(format!("{e:?} (W − σA is not numerically positive definite)")))?;
-        Ok(Self { symbolic, values, chunks: par.degree().max(1), buffers: Vec::new(), buffer_cols: 0 })
+        drop(mem);
+        drop(K);
+        let perm: Vec<u32> = match symbolic.perm() {
+            Some(p) => p.arrays().0.iter().map(|&i| i as u32).collect(),
+            None => (0..n as u32).collect(),
+        };
+        let (col_ptr, row_idx, val) = match symbolic.raw() {
+            SymbolicCholeskyRaw::Simplicial(s) => {
+                let (cp, ri) = (s.col_ptr(), s.row_idx());
+                let mut row_idx = Vec::with_capacity(ri.len());
+                for j in 0..n {
+                    let rows = &ri[cp[j]..cp[j + 1]];
+                    if rows.first() != Some(&j) {
+                        return Err(fail(format!("column {j} of the factor does not start on the diagonal")));
+                    }
+                    row_idx.extend(rows.iter().map(|&i| i as u32));
+                }
+                (cp.to_vec(), row_idx, values)
+            }
+            SymbolicCholeskyRaw::Supernodal(s) => {
+                let (begin, end) = (s.supernode_begin(), s.supernode_end());
+                let mut nnz = 0;
+                for sn in 0..s.n_supernodes() {
+                    let (c, p) = (end[sn] - begin[sn], s.supernode(sn).pattern().len());
+                    nnz += c * (c + 1) / 2 + c * p;
+                }
+                let mut col_ptr = Vec::with_capacity(n + 1);
+                let mut row_idx = Vec::with_capacity(nnz);
+                let mut val = Vec::with_capacity(nnz);
+                col_ptr.push(0);
+                let vptr = s.col_ptr_for_val();
+                for sn in 0..s.n_supernodes() {
+                    let (start, ncols) = (begin[sn], end[sn] - begin[sn]);
+                    let pattern = s.supernode(sn).pattern();
+                    let nrows = ncols + pattern.len();
+                    let block = &values[vptr[sn]..vptr[sn + 1]];
+                    for jj in 0..ncols {
+                        let colv = &block[jj * nrows..(jj + 1) * nrows];
+                        for ii in jj..ncols {
+                            row_idx.push((start + ii) as u32);
+                            val.push(colv[ii]);
+                        }
+                        for (pi, &r) in pattern.iter().enumerate() {
+                            row_idx.push(r as u32);
+                            val.push(colv[ncols + pi]);
+                        }
+                        col_ptr.push(row_idx.len());
+                    }
+                }
+                drop(values);
+                (col_ptr, row_idx, val)
+            }
+        };
+        Ok(Self { perm, col_ptr, row_idx, val, threads: par.degree().max(1), work: Vec::new() })
     }
 
     /// Number of stored entries of the Cholesky factor.
     pub(crate) fn factor_nnz(&self) -> usize {
-        self.symbolic.len_val()
+        self.val.len()
     }
 
     /// Solves `K X = B` in place (`rhs` holds B on entry, X on exit).
-    pub(crate) fn solve_in_place(&mut self, mut rhs: MatMut<'_, f64>) {
-        let ncols = rhs.ncols();
-        // Chunks narrower than MIN_CHUNK columns make the supernodal solve slower per column
-        // than the time a second thread saves: keep such blocks on one thread.
-        let chunks = self.chunks.min(ncols / MIN_CHUNK).max(1);
-        let width = ncols.div_ceil(chunks);
-        if self.buffers.len() != chunks || self.buffer_cols < width {
-            let req = self.symbolic.solve_in_place_scratch::<f64>(width, Par::Seq);
-            self.buffers = (0..chunks).map(|_| MemBuffer::new(req)).collect();
-            self.buffer_cols = width;
-        }
-        let llt = LltRef::<'_, usize, f64>::new(&self.symbolic, &self.values);
-        if chunks == 1 {
-            llt.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut self.buffers[0]));
+    pub(crate) fn solve_in_place(&mut self, rhs: MatMut<'_, f64>) {
+        let r = rhs.ncols();
+        if r == 0 {
             return;
         }
-        let mut parts = Vec::with_capacity(chunks);
-        let mut rest = rhs.rb_mut();
+        let width = if self.threads > 1 && r < 2 * GROUP { HALF } else { GROUP };
+        let groups = r.div_ceil(width);
+        let n = self.perm.len();
+        if self.work.len() < groups {
+            self.work.resize_with(groups, Vec::new);
+        }
+        for w in &mut self.work[..groups] {
+            w.resize(n * width, 0.0);
+        }
+        // Column ranges of the groups.
+        let mut parts = Vec::with_capacity(groups);
+        let mut rest = rhs;
         while rest.ncols() > 0 {
             let w = width.min(rest.ncols());
             let (head, tail) = rest.split_at_col_mut(w);
             parts.push(head);
             rest = tail;
         }
+        let (perm, cp, ri, v) = (&self.perm[..], &self.col_ptr[..], &self.row_idx[..], &self.val[..]);
+        let run = |part: MatMut<'_, f64>, buf: &mut Vec<f64>| {
+            if width == GROUP {
+                solve_group::<GROUP>(part, buf, perm, cp, ri, v);
+            } else {
+                solve_group::<HALF>(part, buf, perm, cp, ri, v);
+            }
+        };
+        if self.threads <= 1 || groups == 1 {
+            for (part, buf) in parts.into_iter().zip(self.work.iter_mut()) {
+                run(part, buf);
+            }
+            return;
+        }
+        let run = &run;
         rayon::scope(|s| {
-            for (part, buf) in parts.into_iter().zip(self.buffers.iter_mut()) {
-                s.spawn(move |_| {
-                    llt.solve_in_place_with_conj(Conj::No, part, Par::Seq, MemStack::new(buf));
-                });
+            for (part, buf) in parts.into_iter().zip(self.work.iter_mut()) {
+                s.spawn(move |_| run(part, buf));
             }
         });
+    }
+}
+
+/// Solves `L Lᵀ Y = P B` for one group of at most `G` columns (`B` = `part`), row-major in
+/// `buf` (zero-padded to `G` columns), and writes `X = Pᵀ Y` back into `part`.
+fn solve_group<const G: usize>(
+    mut part: MatMut<'_, f64>,
+    buf: &mut [f64],
+    perm: &[u32],
+    col_ptr: &[usize],
+    row_idx: &[u32],
+    val: &[f64],
+) {
+    let n = perm.len();
+    let c = part.ncols();
+    let (rows, _) = buf.as_chunks_mut::<G>();
+    let rows = &mut rows[..n];
+    for (i, row) in rows.iter_mut().enumerate() {
+        let p = perm[i] as usize;
+        for (l, x) in row.iter_mut().enumerate() {
+            *x = if l < c { part[(p, l)] } else { 0.0 };
+        }
+    }
+    // Forward: L y = b, column by column.
+    for j in 0..n {
+        let (s, e) = (col_ptr[j], col_ptr[j + 1]);
+        let d = 1.0 / val[s];
+        let mut xj = rows[j];
+        for x in &mut xj {
+            *x *= d;
+        }
+        rows[j] = xj;
+        for (&i, &l) in row_idx[s + 1..e].iter().zip(&val[s + 1..e]) {
+            let ri = &mut rows[i as usize];
+            for q in 0..G {
+                ri[q] -= l * xj[q];
+            }
+        }
+    }
+    // Backward: Lᵀ x = y, column by column in reverse.
+    for j in (0..n).rev() {
+        let (s, e) = (col_ptr[j], col_ptr[j + 1]);
+        let mut acc = rows[j];
+        for (&i, &l) in row_idx[s + 1..e].iter().zip(&val[s + 1..e]) {
+            let ri = &rows[i as usize];
+            for q in 0..G {
+                acc[q] -= l * ri[q];
+            }
+        }
+        let d = 1.0 / val[s];
+        for x in &mut acc {
+            *x *= d;
+        }
+        rows[j] = acc;
+    }
+    for (i, row) in rows.iter().enumerate() {
+        let p = perm[i] as usize;
+        for l in 0..c {
+            part[(p, l)] = row[l];
+        }
     }
 }
 
@@ -148,4 +308,72 @@ fn assemble_lower(
     }
     let symbolic = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
     Ok(SparseColMat::new(symbolic, val))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use faer::Mat;
+    use faer::sparse::linalg::matmul::sparse_dense_matmul;
+    use opsurf_fem_operators::{MassKind, mass, stiffness};
+    use opsurf_mesh_io::generate::icosphere;
+
+    /// `max |K X − B| / max |B|` with `K = W − σA` applied without the factor.
+    fn relative_residual(
+        W: SparseColMatRef<'_, usize, f64>,
+        d: &[f64],
+        sigma: f64,
+        X: &Mat<f64>,
+        B: &Mat<f64>,
+    ) -> f64 {
+        let mut KX = Mat::<f64>::zeros(X.nrows(), X.ncols());
+        sparse_dense_matmul(KX.as_mut(), faer::Accum::Replace, W, X.as_ref(), 1.0, Par::Seq);
+        let (mut r, mut b) = (0.0_f64, 0.0_f64);
+        for j in 0..X.ncols() {
+            for i in 0..X.nrows() {
+                r = r.max((KX[(i, j)] - sigma * d[i] * X[(i, j)] - B[(i, j)]).abs());
+                b = b.max(B[(i, j)].abs());
+            }
+        }
+        r / b
+    }
+
+    #[test]
+    fn row_major_solves_match_k_for_both_factor_kinds_any_width_and_threads() {
+        let mesh = icosphere(4);
+        let n = mesh.n_vertices();
+        let W = stiffness(&mesh);
+        let M = mass(&mesh, MassKind::Lumped);
+        let d = crate::basis::diagonal_of(M.as_ref());
+        let sigma = -0.3;
+        let simplicial = SupernodalThreshold::FORCE_SIMPLICIAL;
+        let supernodal = SupernodalThreshold::FORCE_SUPERNODAL;
+        let mut previous: Option<Mat<f64>> = None;
+        for threshold in [simplicial, supernodal] {
+            for par in [Par::Seq, Par::rayon(2)] {
+                let mut op =
+                    ShiftInvert::with_threshold(W.as_ref(), &MassOp::Diag(&d), sigma, par, threshold)
+                        .unwrap();
+                assert!(op.factor_nnz() >= W.compute_nnz() / 2);
+                for r in [1usize, 3, 8, 13, 16, 21] {
+                    let B = Mat::<f64>::from_fn(n, r, |i, j| ((i * 31 + j * 17) % 23) as f64 - 11.0);
+                    let mut X = B.clone();
+                    op.solve_in_place(X.as_mut());
+                    let res = relative_residual(W.as_ref(), &d, sigma, &X, &B);
+                    assert!(res < 1e-12, "{threshold:?} {par:?} r={r}: relative residual {res:e}");
+                    if r == 21 {
+                        // Same solution whatever the factor kind and thread count (to rounding).
+                        if let Some(p) = &previous {
+                            let diff = (0..r)
+                                .flat_map(|j| (0..n).map(move |i| (i, j)))
+                                .map(|(i, j)| (p[(i, j)] - X[(i, j)]).abs())
+                                .fold(0.0, f64::max);
+                            assert!(diff < 1e-10, "{threshold:?} {par:?}: {diff:e}");
+                        }
+                        previous = Some(X);
+                    }
+                }
+            }
+        }
+    }
 }

@@ -34,7 +34,11 @@
 //!
 //! **Shift-invert.** For a shift `σ < 0`, `K = W − σA` is symmetric positive definite. It is
 //! factorised once by sparse Cholesky (`K = L Lᵀ` after an AMD ordering, faer's supernodal or
-//! simplicial LLᵀ). The operator `OP = K⁻¹ A` is self-adjoint in the A-inner product
+//! simplicial LLᵀ). The factor is then copied to a compact column-compressed triangle and every
+//! block of right-hand sides is solved by this crate row-major, 8 right-hand sides per vector
+//! operation on each factor entry (several times faster per right-hand side than solving the
+//! columns of a block separately); with several threads the groups of right-hand sides are
+//! solved concurrently. The operator `OP = K⁻¹ A` is self-adjoint in the A-inner product
 //! `⟨x, y⟩_A = xᵀ A y`, has the same eigenvectors, and eigenvalues `θ = 1/(λ − σ)`: the k
 //! smallest λ become the k largest, best separated θ, found by a Krylov method in few
 //! iterations.

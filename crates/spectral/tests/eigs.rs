@@ -341,3 +341,52 @@ fn k_equal_n_uses_the_dense_path() {
     assert_eq!((info.method, basis.k()), (Method::Dense, n));
     assert!(info.orthogonality_error < 1e-12 && info.max_residual < 1e-12, "{info:?}");
 }
+
+#[test]
+fn thick_restarts_and_larger_blocks_keep_the_analytic_spectra() {
+    // A basis only k + 4b wide forces several thick restarts; blocks of 4, 8 and 16 columns
+    // exercise the narrow, one-group and multi-group row-major solves, on one and two threads.
+    let sphere = icosphere(4);
+    let (W, d) = flat_torus(64, 40, 2.0, 1.0);
+    let (reference, _) = laplacian_basis(&sphere, 36, MassKind::Lumped, &EigsOptions::default()).unwrap();
+    for (block_size, par) in [(4, Par::Seq), (8, Par::rayon(2)), (16, Par::Seq), (16, Par::rayon(2))] {
+        let k = 36;
+        let opts = EigsOptions { block_size, basis_size: Some(k + 4 * block_size), par, ..krylov() };
+        let (basis, info) = laplacian_basis(&sphere, k, MassKind::Lumped, &opts).unwrap();
+        assert!(info.restarts >= 2, "b={block_size}: {info:?}");
+        assert!(info.max_residual <= 1e-10 && info.orthogonality_error <= 1e-10, "b={block_size}: {info:?}");
+        for i in 1..k {
+            let rel = (basis.Lambda[i] - reference.Lambda[i]).abs() / reference.Lambda[i];
+            assert!(
+                rel < 1e-9,
+                "sphere b={block_size} pair {i}: {} vs {}",
+                basis.Lambda[i],
+                reference.Lambda[i]
+            );
+        }
+        // The multiplicities 2l + 1 of the sphere's spectrum survive the restarts.
+        assert!((basis.Lambda[35] - basis.Lambda[25]).abs() < 0.01 * basis.Lambda[35]);
+        let k = 60;
+        let opts = EigsOptions { block_size, basis_size: Some(k + 4 * block_size), par, ..krylov() };
+        let (torus, info) = eigs(W.as_ref(), Mass::Diagonal(&d), k, &opts).unwrap();
+        assert!(info.restarts >= 1, "torus b={block_size}: {info:?}");
+        assert!(
+            info.max_residual <= 1e-10 && info.orthogonality_error <= 1e-10,
+            "torus b={block_size}: {info:?}"
+        );
+        let (hx, hy) = (2.0 / 64.0, 1.0 / 40.0);
+        let mut discrete: Vec<f64> = (0..64)
+            .flat_map(|p| (0..40).map(move |q| (p, q)))
+            .map(|(p, q)| {
+                let sp = (PI * p as f64 / 64.0).sin();
+                let sq = (PI * q as f64 / 40.0).sin();
+                4.0 * sp * sp / (hx * hx) + 4.0 * sq * sq / (hy * hy)
+            })
+            .collect();
+        discrete.sort_by(f64::total_cmp);
+        for i in 1..k {
+            let rel = (torus.Lambda[i] - discrete[i]).abs() / discrete[i];
+            assert!(rel < 1e-10, "torus b={block_size} pair {i}: {} vs {}", torus.Lambda[i], discrete[i]);
+        }
+    }
+}

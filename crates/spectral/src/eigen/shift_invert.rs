@@ -134,9 +134,9 @@ impl ShiftInvert {
                     let block = &values[vptr[sn]..vptr[sn + 1]];
                     for jj in 0..ncols {
                         let colv = &block[jj * nrows..(jj + 1) * nrows];
-                        for ii in jj..ncols {
+                        for (ii, &x) in colv.iter().enumerate().take(ncols).skip(jj) {
                             row_idx.push((start + ii) as u32);
-                            val.push(colv[ii]);
+                            val.push(x);
                         }
                         for (pi, &r) in pattern.iter().enumerate() {
                             row_idx.push(r as u32);
@@ -216,9 +216,8 @@ fn solve_group<const G: usize>(
 ) {
     let n = perm.len();
     let c = part.ncols();
-    let (rows, _) = buf.as_chunks_mut::<G>();
-    let rows = &mut rows[..n];
-    for (i, row) in rows.iter_mut().enumerate() {
+    let buf = &mut buf[..n * G];
+    for (i, row) in buf.chunks_exact_mut(G).enumerate() {
         let p = perm[i] as usize;
         for (l, x) in row.iter_mut().enumerate() {
             *x = if l < c { part[(p, l)] } else { 0.0 };
@@ -228,13 +227,15 @@ fn solve_group<const G: usize>(
     for j in 0..n {
         let (s, e) = (col_ptr[j], col_ptr[j + 1]);
         let d = 1.0 / val[s];
-        let mut xj = rows[j];
-        for x in &mut xj {
-            *x *= d;
-        }
-        rows[j] = xj;
+        let xj = {
+            let rj = row::<G>(buf, j);
+            for x in rj.iter_mut() {
+                *x *= d;
+            }
+            *rj
+        };
         for (&i, &l) in row_idx[s + 1..e].iter().zip(&val[s + 1..e]) {
-            let ri = &mut rows[i as usize];
+            let ri = row::<G>(buf, i as usize);
             for q in 0..G {
                 ri[q] -= l * xj[q];
             }
@@ -243,9 +244,9 @@ fn solve_group<const G: usize>(
     // Backward: Lᵀ x = y, column by column in reverse.
     for j in (0..n).rev() {
         let (s, e) = (col_ptr[j], col_ptr[j + 1]);
-        let mut acc = rows[j];
+        let mut acc = *row::<G>(buf, j);
         for (&i, &l) in row_idx[s + 1..e].iter().zip(&val[s + 1..e]) {
-            let ri = &rows[i as usize];
+            let ri = row::<G>(buf, i as usize);
             for q in 0..G {
                 acc[q] -= l * ri[q];
             }
@@ -254,14 +255,20 @@ fn solve_group<const G: usize>(
         for x in &mut acc {
             *x *= d;
         }
-        rows[j] = acc;
+        *row::<G>(buf, j) = acc;
     }
-    for (i, row) in rows.iter().enumerate() {
+    for (i, row) in buf.chunks_exact(G).enumerate() {
         let p = perm[i] as usize;
-        for l in 0..c {
-            part[(p, l)] = row[l];
+        for (l, &x) in row.iter().enumerate().take(c) {
+            part[(p, l)] = x;
         }
     }
+}
+
+/// Row `j` (G contiguous values) of a row-major buffer.
+#[inline(always)]
+fn row<const G: usize>(buf: &mut [f64], j: usize) -> &mut [f64; G] {
+    (&mut buf[j * G..(j + 1) * G]).try_into().expect("a row holds G values")
 }
 
 /// The lower triangle of `W − σA` (rows sorted in each column, duplicates summed).
@@ -311,6 +318,7 @@ fn assemble_lower(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use faer::Mat;

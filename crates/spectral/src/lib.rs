@@ -34,7 +34,11 @@
 //!
 //! **Shift-invert.** For a shift `σ < 0`, `K = W − σA` is symmetric positive definite. It is
 //! factorised once by sparse Cholesky (`K = L Lᵀ` after an AMD ordering, faer's supernodal or
-//! simplicial LLᵀ). The operator `OP = K⁻¹ A` is self-adjoint in the A-inner product
+//! simplicial LLᵀ). The factor is then copied to a compact column-compressed triangle and every
+//! block of right-hand sides is solved by this crate row-major, 8 right-hand sides per vector
+//! operation on each factor entry (several times faster per right-hand side than solving the
+//! columns of a block separately); with several threads the groups of right-hand sides are
+//! solved concurrently. The operator `OP = K⁻¹ A` is self-adjoint in the A-inner product
 //! `⟨x, y⟩_A = xᵀ A y`, has the same eigenvectors, and eigenvalues `θ = 1/(λ − σ)`: the k
 //! smallest λ become the k largest, best separated θ, found by a Krylov method in few
 //! iterations.
@@ -70,8 +74,8 @@
 //!   `φ_1 = +1/√area`). Within a repeated eigenvalue the basis of the eigenspace is arbitrary
 //!   but deterministic: compare eigenvectors as subspaces.
 //! * Scaling: W is scale-invariant and A ∝ s² under `x ↦ s x`, so `λ ∝ 1/s²`, `φ ∝ 1/s`
-//!   (eigenvalues scale like 1/area). The default shift `Shift::Relative(0.01)` follows this
-//!   scaling (`σ = −0.01 · 4π/area`); `Shift::Absolute(-0.01)` reproduces pyFM / scipy.
+//!   (eigenvalues scale like 1/area). The default shift `Shift::Relative(1.0)` follows this
+//!   scaling (`σ = −4π/area`); `Shift::Absolute(-0.01)` reproduces pyFM / scipy.
 //! * Results are deterministic for a given input, options and thread count
 //!   (`EigsOptions::par`); with more threads, the solves are split by columns and the GEMMs by
 //!   rows, each part sequential, with fixed-order reductions.

@@ -47,7 +47,7 @@ N_DESCR = 100
 ZO_NIT, ZO_STEP = 10, 5
 
 
-def families(shared, per_family, hires):
+def families(shared, per_family, hires, gorilla_pairs=8):
     """(family, source name, target name, source path, target path) for every pair."""
     out = []
     rem = os.path.join(shared, "data", "tosca", "remeshed_5k")
@@ -69,7 +69,7 @@ def families(shared, per_family, hires):
     gp = os.path.join(gd, "test_pairs.txt")
     if os.path.exists(gp):
         with open(gp) as f:
-            for line in f:
+            for line in [line for line in f if line.strip()][:gorilla_pairs]:
                 if line.strip():
                     s, t = line.split()
                     out.append(("gorilla_human", s, t, os.path.join(gd, s + ".off"), os.path.join(gd, t + ".off")))
@@ -115,7 +115,8 @@ def main():
     ap.add_argument("--workdir", default="target/bench/peers")
     ap.add_argument("--pairs-per-family", type=int, default=int(os.environ.get("OPSURF_FMAP_PAIRS", "5")))
     ap.add_argument("--no-hires", action="store_true", default=os.environ.get("OPSURF_FMAP_NO_HIRES") == "1")
-    ap.add_argument("--no-real", action="store_true", help="only the benchmark torus timings")
+    ap.add_argument("--no-real", action="store_true", help="only the benchmark pairs' timings")
+    ap.add_argument("--gorilla-pairs", type=int, default=int(os.environ.get("OPSURF_FMAP_GORILLA_PAIRS", "8")))
     args = ap.parse_args()
     out = []
     try:
@@ -156,7 +157,7 @@ def main():
                                     w_dcomm=0, w_orient=0, zoomout=f"{K_FIT}->{K_FIT + ZO_NIT * ZO_STEP} step {ZO_STEP}",
                                     icp_nit=10),
                       pairs=[])
-        for fam, s, tname, ps, pt in families(args.shared, args.pairs_per_family, not args.no_hires):
+        for fam, s, tname, ps, pt in families(args.shared, args.pairs_per_family, not args.no_hires, args.gorilla_pairs):
             t, maps = timed[(ps, pt)] if (ps, pt) in timed else run_pair(TriMesh, FunctionalMapping, ps, pt)
             files = {}
             for stage, p2p in maps.items():

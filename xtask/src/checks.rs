@@ -27,6 +27,7 @@ pub(crate) const GROUPS: &[Group] = &[
         name: "HKS / WKS vs pyFM, heat geodesics vs potpourri3d and exact (tosca_cat0_5k)",
         run: cat0_fields,
     },
+    Group { name: "fmap pipeline: identity, TOSCA and gorilla pairs (thresholds, pyFM when recorded)", run: crate::checks_fmap::fmap_pipeline },
 ];
 
 /// An inclusive range of counts.

@@ -9,6 +9,7 @@
 
 mod bench;
 mod checks;
+mod checks_fmap;
 mod shared;
 mod verify;
 

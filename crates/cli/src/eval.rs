@@ -18,7 +18,7 @@ use crate::progress::Spinner;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use opsurf_fmap::PointMap;
-use opsurf_fmap::eval::{GeodesicErrors, GeodesicMethod, GroundTruth, SurfaceDistances, map_geodesic_errors};
+use opsurf_fmap::eval::{GeodesicErrors, GroundTruth, SurfaceDistances, map_geodesic_errors};
 use opsurf_mesh_io::TriMesh;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -167,11 +167,6 @@ impl Evaluator {
     /// [`Self::errors`] summarised.
     pub(crate) fn summary(&self, T_21: &PointMap) -> Result<ErrorSummary> {
         Ok(ErrorSummary::new(&self.errors(T_21)?))
-    }
-
-    /// The distance method.
-    pub(crate) fn method(&self) -> GeodesicMethod {
-        self.distances.method()
     }
 }
 

@@ -21,7 +21,9 @@
 //! sizes, then one row of C per line), `fmap.npy`, `report.json` (settings, timings per stage,
 //! energies, and with ground truth the geodesic errors and curves of every stage),
 //! `source_colored.ply` / `.glb` (the source coloured by its normalised coordinates),
-//! `target_colored.ply` / `.glb` (the target coloured through the map). Everything is written
+//! `target_colored.ply` / `.glb` (the target coloured through the map), PNG renders from a fixed
+//! viewpoint (`source.png`, `target.png`, and both side by side in `match.png`), and with
+//! ground truth the cumulative error curves `error_curve.svg` / `.png`. Everything is written
 //! to a temporary directory beside DIR and renamed at the end, so nothing partial is left
 //! behind on error.
 
@@ -74,6 +76,16 @@ pub(crate) struct MatchArgs {
     /// Number of WKS descriptors.
     #[arg(long, default_value_t = 100)]
     n_descriptors: usize,
+    /// Orientation-preserving term weight (Ren et al. 2018; 0 = off). Solved by CG / one SPD
+    /// system with the other terms.
+    #[arg(long, default_value_t = 0.0)]
+    orientation_weight: f64,
+    /// Fast ZoomOut on N farthest-point samples per shape (dense conversion only at the end).
+    #[arg(long, value_name = "N")]
+    fast_zoomout: Option<usize>,
+    /// Up axis of the PNG renders.
+    #[arg(long, value_enum, default_value_t = UpArg::Y)]
+    up: UpArg,
     /// Descriptor-preservation weight w_d.
     #[arg(long, default_value_t = 0.1)]
     descriptor_weight: f64,
@@ -90,6 +102,14 @@ pub(crate) struct MatchArgs {
     json: bool,
 }
 
+/// Up axis of the renders.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum UpArg {
+    X,
+    Y,
+    Z,
+}
+
 #[derive(Serialize)]
 struct Settings {
     k_basis: usize,
@@ -103,6 +123,8 @@ struct Settings {
     n_descriptors: usize,
     descriptor_weight: f64,
     laplacian_weight: f64,
+    orientation_weight: f64,
+    fast_zoomout_samples: Option<usize>,
     mass: &'static str,
     threads: usize,
 }
@@ -282,6 +304,7 @@ fn pipeline_config(args: &MatchArgs) -> PipelineConfig {
             k2: args.k_fit,
             descriptor_weight: args.descriptor_weight,
             laplacian_weight: args.laplacian_weight,
+            orientation_weight: args.orientation_weight,
             ..FitConfig::default()
         },
         icp: args.icp.then(IcpConfig::default),
@@ -289,8 +312,10 @@ fn pipeline_config(args: &MatchArgs) -> PipelineConfig {
             k_max: args.k,
             step: args.zoomout_step,
             method: P2pMethod::Standard,
+            ..ZoomOutConfig::default()
         }),
         zoomout_k0: args.zoomout_k0,
+        zoomout_samples: args.fast_zoomout,
         reverse_map: true,
         ..PipelineConfig::default()
     }
@@ -334,30 +359,6 @@ fn commit_dir(tmp: &Path, out: &Path, force: bool) -> Result<()> {
         std::fs::remove_dir_all(out).with_context(|| format!("cannot remove the old {}", out.display()))?;
     }
     std::fs::rename(tmp, out).with_context(|| format!("cannot move the results to {}", out.display()))
-}
-
-/// Colours from normalised coordinates: each axis mapped to [0, 1] over the bounding box.
-pub(crate) fn coordinate_colors(mesh: &TriMesh) -> Vec<[u8; 3]> {
-    let p = mesh.positions();
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for v in p {
-        for a in 0..3 {
-            lo[a] = lo[a].min(v[a]);
-            hi[a] = hi[a].max(v[a]);
-        }
-    }
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-    p.iter()
-        .map(|v| {
-            let mut c = [0u8; 3];
-            for a in 0..3 {
-                let t = if hi[a] > lo[a] { (v[a] - lo[a]) / (hi[a] - lo[a]) } else { 0.5 };
-                c[a] = (255.0 * (0.1 + 0.8 * t)).round() as u8;
-            }
-            c
-        })
-        .collect()
 }
 
 fn write_map(path: &Path, map: &PointMap) -> Result<()> {
@@ -410,7 +411,8 @@ fn write_outputs(
     write_npy(dir.join("fmap.npy"), &NpyArray::matrix(k2, k1, data)?)?;
     files.push("fmap.npy".to_owned());
 
-    let source_colors = coordinate_colors(source);
+    let source_colors: Vec<[u8; 3]> =
+        opsurf_viz::position_colors(source.positions()).into_iter().map(|c| c.0).collect();
     let target_colors: Vec<[u8; 3]> = T_12.T_21().iter().map(|&s| source_colors[s as usize]).collect();
     for (name, mesh, colors) in
         [("source_colored", source, &source_colors), ("target_colored", target, &target_colors)]
@@ -422,6 +424,11 @@ fn write_outputs(
             .with_context(|| format!("cannot write {name}.glb"))?;
         files.push(format!("{name}.ply"));
         files.push(format!("{name}.glb"));
+    }
+
+    files.extend(render_pictures(dir, args, source, target, &source_colors, &target_colors)?);
+    if let Some(errors) = &errors {
+        files.extend(error_curves(dir, errors)?);
     }
 
     let info = &result.info;
@@ -450,6 +457,8 @@ fn write_outputs(
             n_descriptors: info.n_descriptors,
             descriptor_weight: args.descriptor_weight,
             laplacian_weight: args.laplacian_weight,
+            orientation_weight: args.orientation_weight,
+            fast_zoomout_samples: args.fast_zoomout,
             mass: "lumped",
             threads: args.threads,
         },
@@ -500,4 +509,72 @@ fn write_outputs(
     let text = serde_json::to_string_pretty(&report)?;
     std::fs::write(dir.join("report.json"), &text).context("cannot write report.json")?;
     Ok(text)
+}
+
+/// PNG renders of the source (coloured by position) and of the target (coloured through the
+/// map), with one shared camera and each framed on its own bounding box.
+fn render_pictures(
+    dir: &Path,
+    args: &MatchArgs,
+    source: &TriMesh,
+    target: &TriMesh,
+    source_colors: &[[u8; 3]],
+    target_colors: &[[u8; 3]],
+) -> Result<Vec<String>> {
+    use opsurf_viz::{Axis, Camera, Coloring, Image, RenderOptions, Rgb, Scene};
+    let up = match args.up {
+        UpArg::X => Axis::X,
+        UpArg::Y => Axis::Y,
+        UpArg::Z => Axis::Z,
+    };
+    let options = RenderOptions {
+        width: 512,
+        height: 512,
+        camera: Camera { up, ..Camera::default() },
+        ..RenderOptions::default()
+    };
+    let to_rgb = |c: &[[u8; 3]]| -> Vec<Rgb> { c.iter().map(|&c| Rgb(c)).collect() };
+    let (sc, tc) = (to_rgb(source_colors), to_rgb(target_colors));
+    let source_image = Scene::new(source, Coloring::PerVertex(&sc)).render(&options).context("cannot render the source")?;
+    let target_image = Scene::new(target, Coloring::PerVertex(&tc)).render(&options).context("cannot render the target")?;
+    source_image.save_png(dir.join("source.png")).context("cannot write source.png")?;
+    target_image.save_png(dir.join("target.png")).context("cannot write target.png")?;
+    let white = Rgb([255, 255, 255]);
+    let both = Image::hstack(
+        &[source_image.with_title("SOURCE", 2, white)?, target_image.with_title("TARGET THROUGH THE MAP", 2, white)?],
+        16,
+        white,
+    )?;
+    both.save_png(dir.join("match.png")).context("cannot write match.png")?;
+    Ok(vec!["source.png".to_owned(), "target.png".to_owned(), "match.png".to_owned()])
+}
+
+/// The cumulative geodesic-error curves of every stage, as SVG and PNG.
+fn error_curves(dir: &Path, errors: &Errors) -> Result<Vec<String>> {
+    use opsurf_viz::{Plot, Series};
+    let curve = |name: &str, e: &ErrorSummary| {
+        Series::line(
+            format!("{name} (mean {:.4})", e.mean),
+            e.curve_thresholds.iter().zip(&e.curve_fractions).map(|(&t, &f)| [t, 100.0 * f]).collect(),
+        )
+    };
+    let mut series = vec![curve("init", &errors.init)];
+    if let Some(e) = &errors.icp {
+        series.push(curve("ICP", e));
+    }
+    if let Some(e) = &errors.zoomout {
+        series.push(curve("ZoomOut", e));
+    }
+    let plot = Plot {
+        title: "cumulative geodesic error".to_owned(),
+        x_label: "geodesic error / sqrt(area)".to_owned(),
+        y_label: "% correspondences".to_owned(),
+        x_range: Some((0.0, 0.25)),
+        y_range: Some((0.0, 100.0)),
+        series,
+        ..Plot::default()
+    };
+    plot.save(dir.join("error_curve.svg"), 640, 480).context("cannot write error_curve.svg")?;
+    plot.save(dir.join("error_curve.png"), 640, 480).context("cannot write error_curve.png")?;
+    Ok(vec!["error_curve.svg".to_owned(), "error_curve.png".to_owned()])
 }

@@ -14,11 +14,13 @@
 //! 2. **descriptors**: pyFM's WKS (`mesh_WKS`: [`WksSampling::PyFm`] energies, divided by the band
 //!    sums) from the first `descriptor_k` eigenpairs, every `descriptor_step`-th column kept,
 //!    then A-normalised;
-//! 3. **fit**: descriptor preservation + Laplacian commutativity at `k_fit × k_fit`, solved
-//!    exactly ([`crate::fit`]);
+//! 3. **fit**: descriptor preservation + Laplacian commutativity (+ descriptor commutativity and
+//!    the orientation term when their weights are set) at `k_fit × k_fit`, solved exactly
+//!    ([`crate::fit_with_meshes`]: per-row closed form, or one SPD system / CG);
 //! 4. **icp** (optional, off by default): orthogonal ICP at the size of the fit ([`crate::icp`]);
 //! 5. **zoomout** (on by default): from the leading `k0 × k0` block of the fitted (or ICP) map
-//!    up to `k_max × k_max` ([`crate::zoomout`]);
+//!    up to `k_max × k_max` ([`crate::zoomout`], or [`crate::zoomout_sampled`] on
+//!    farthest-point samples);
 //! 6. **point maps**: `T_21` of every stage and, when asked, the reverse map `T_12`
 //!    (every vertex of shape 1 → a vertex of shape 2) by nearest neighbours of `Φ1(x)` among the
 //!    rows of `Φ2 C_12` (the push-forward of deltas, exact for orthonormal `C_12`).
@@ -38,8 +40,9 @@ use opsurf_spectral::{Basis, EigsInfo, EigsOptions, laplacian_basis};
 use crate::nn::nearest_neighbors;
 use crate::{
     Error, FitConfig, FitInfo, FunctionalMap, IcpConfig, IcpInfo, P2pMethod, PointMap, Result, ShapeBasis,
-    ZoomOutConfig, ZoomOutInfo, fit, icp, zoomout,
+    ZoomOutConfig, ZoomOutInfo, farthest_point_sampling, fit_with_meshes, icp, zoomout, zoomout_sampled,
 };
+use crate::FpsMetric;
 
 /// The stages of [`match_shapes`], in order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -141,6 +144,11 @@ pub struct PipelineConfig {
     /// The size `k0` of the leading block of the fitted map ZoomOut starts from (default
     /// `None`: the whole fitted map, `k0 = k_fit`).
     pub zoomout_k0: Option<usize>,
+    /// Fast ZoomOut (ZoomOut §4.2.2, [`crate::zoomout_sampled`]): iterate on this many
+    /// Euclidean farthest-point samples of each shape (from vertex 0) and convert densely only
+    /// at the end (default `None`: dense ZoomOut). ZoomOut uses 100–500 samples; at least
+    /// `k_max` are needed.
+    pub zoomout_samples: Option<usize>,
     /// The conversion of the fitted map to its point map (default standard).
     pub p2p_method: P2pMethod,
     /// Also compute the reverse point map `T_12` of the final map (default `false`).
@@ -158,8 +166,9 @@ impl Default for PipelineConfig {
             descriptor_step: 1,
             fit: FitConfig::default(),
             icp: None,
-            zoomout: Some(ZoomOutConfig { k_max: 100, step: 5, method: P2pMethod::Standard }),
+            zoomout: Some(ZoomOutConfig { k_max: 100, step: 5, ..ZoomOutConfig::default() }),
             zoomout_k0: None,
+            zoomout_samples: None,
             p2p_method: P2pMethod::Standard,
             reverse_map: false,
         }
@@ -271,7 +280,7 @@ pub fn match_shapes(
 
     progress.event(Event::Started(Stage::Fit));
     let t = Instant::now();
-    let (C_fit, fit_info) = fit(&b1, &b2, F1.as_ref(), F2.as_ref(), &config.fit)?;
+    let (C_fit, fit_info) = fit_with_meshes(&b1, &b2, mesh1, mesh2, F1.as_ref(), F2.as_ref(), &config.fit)?;
     timings.fit = finish(progress, Stage::Fit, t);
 
     progress.event(Event::Started(Stage::InitialPointMap));
@@ -302,7 +311,16 @@ pub fn match_shapes(
         let t = Instant::now();
         let k0 = config.zoomout_k0.unwrap_or(C.k1().min(C.k2()));
         let start = C.truncated(k0, k0)?;
-        let (C_zo, T_zo, info) = zoomout(&start, &b1, &b2, zo)?;
+        let (C_zo, T_zo, info) = match config.zoomout_samples {
+            None => zoomout(&start, &b1, &b2, zo)?,
+            Some(n_samples) => {
+                let (s1, s2) = rayon::join(
+                    || farthest_point_sampling(mesh1, n_samples, FpsMetric::Euclidean, 0),
+                    || farthest_point_sampling(mesh2, n_samples, FpsMetric::Euclidean, 0),
+                );
+                zoomout_sampled(&start, &b1, &b2, &s1?, &s2?, zo)?
+            }
+        };
         timings.zoomout = finish(progress, Stage::ZoomOut, t);
         C = C_zo;
         T = T_zo;

@@ -28,6 +28,10 @@ pub(crate) const GROUPS: &[Group] = &[
         run: cat0_fields,
     },
     Group {
+        name: "fmap pipeline: identity, TOSCA and gorilla pairs (thresholds, pyFM when recorded)",
+        run: crate::checks_fmap::fmap_pipeline,
+    },
+    Group {
         name: "learning: weights, stable subspace, held-out geodesic errors (ch. 5)",
         run: crate::checks_learning::learning,
     },

@@ -11,6 +11,7 @@
 
 mod bench;
 mod checks;
+mod checks_fmap;
 mod checks_learning;
 mod checks_flow;
 mod checks_shape_diff;

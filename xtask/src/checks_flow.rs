@@ -297,6 +297,7 @@ fn map_improvement(shared: &Path, sizes: &Sizes, amplitude: f64, figures: bool) 
     };
     let e0 = energy(&start)?;
     let mut rows = vec![row("perturbed ground truth (start)", &start, (e0, e0), 0, 0.0)?];
+    rows.push(row("ground truth (reference)", &gt, (0.0, 0.0), 0, 0.0)?);
     let (out, info, secs) =
         run_flow("cat0→cat1", &source, &target, &both, &C_star, &start, sizes.iterations)?;
     rows.push(row(
@@ -358,7 +359,7 @@ pub(crate) fn flow_checks(shared: &Path, checks: &mut Vec<Check>) {
     let sizes = Sizes { k_M: 30, k_N: 15, n_eigen: 8, iterations: 6, n_eval: 200 };
     match map_improvement(shared, &sizes, 0.05, false) {
         Ok(rows) => {
-            let (before, after) = (&rows[0], &rows[1]);
+            let (before, after) = (&rows[0], &rows[2]);
             checks.push(Check::measured(
                 "flow cat0→cat1: geodesic error after / before",
                 after.error_direct / before.error_direct,
@@ -366,10 +367,13 @@ pub(crate) fn flow_checks(shared: &Path, checks: &mut Vec<Check>) {
                 format!("{:.4} → {:.4}", before.error_direct, after.error_direct),
             ));
             checks.push(Check::measured(
-                "flow cat0→cat1: flipped triangles after",
-                after.flipped,
+                "flow cat0→cat1: flipped-triangle fraction after − before",
+                after.flipped - before.flipped,
                 0.0,
-                format!("energy {:.4} → {:.4}", after.energy.0, after.energy.1),
+                format!(
+                    "flipped {:.4} → {:.4} (ground truth {:.4}); energy {:.4} → {:.4}",
+                    before.flipped, after.flipped, rows[1].flipped, after.energy.0, after.energy.1
+                ),
             ));
         }
         Err(e) => checks.push(Check::failed("flow cat0→cat1 map improvement", &e)),

@@ -26,6 +26,8 @@ pub struct FlowMesh {
     pub(crate) normals: Vec<[f64; 3]>,
     pub(crate) areas: Vec<f64>,
     pub(crate) grads: Vec<[[f64; 3]; 3]>,
+    /// Area-weighted vertex normals (not normalised).
+    pub(crate) vertex_normals: Vec<[f64; 3]>,
     /// `neighbour[t][c] = (t', c')`: the face across edge c of t and the corner of t' opposite
     /// the shared edge; `(NO_FACE, 0)` on the boundary.
     pub(crate) neighbour: Vec<[(u32, u8); 3]>,
@@ -87,7 +89,25 @@ impl FlowMesh {
                 fill[v as usize] += 1;
             }
         }
-        Ok(Self { positions, faces, normals, areas, grads, neighbour, vertex_offsets, vertex_faces })
+        let mut vertex_normals = vec![[0.0; 3]; n];
+        for (t, f) in faces.iter().enumerate() {
+            for &v in f {
+                for d in 0..3 {
+                    vertex_normals[v as usize][d] += areas[t] * normals[t][d];
+                }
+            }
+        }
+        Ok(Self {
+            positions,
+            faces,
+            normals,
+            areas,
+            grads,
+            vertex_normals,
+            neighbour,
+            vertex_offsets,
+            vertex_faces,
+        })
     }
 
     /// Number of vertices.
@@ -162,6 +182,20 @@ impl FlowMesh {
         let mut bary = [0.0; 3];
         bary[c as usize] = 1.0;
         Ok(SurfacePoint { face: t, bary })
+    }
+
+    /// The surface normal at a point: the barycentric interpolation of the area-weighted vertex
+    /// normals (not normalised; smoother than the face normal at vertices and edges).
+    #[must_use]
+    pub fn smooth_normal(&self, p: &SurfacePoint) -> [f64; 3] {
+        let f = self.faces[p.face as usize];
+        let mut n = [0.0; 3];
+        for (&v, &w) in f.iter().zip(&p.bary) {
+            for (nd, vd) in n.iter_mut().zip(self.vertex_normals[v as usize]) {
+                *nd += w * vd;
+            }
+        }
+        n
     }
 
     /// Interpolates a per-vertex function `f` at a surface point (`Σ_c b_c f(v_c)`).
@@ -293,6 +327,17 @@ impl SurfaceMap {
     /// As [`opsurf_fmap::PointMap::new`].
     pub fn to_point_map(&self, target: &FlowMesh) -> Result<opsurf_fmap::PointMap> {
         Ok(opsurf_fmap::PointMap::new(self.vertex_rounding(target), target.n_vertices())?)
+    }
+
+    /// The map as an fmap [`opsurf_fmap::PrecisePointMap`] `T_21` (shape 2 = source, shape 1 =
+    /// target): per source vertex, the target triangle's vertices and the barycentric weights.
+    ///
+    /// # Errors
+    /// As [`opsurf_fmap::PrecisePointMap::new`].
+    pub fn to_precise(&self, target: &FlowMesh) -> Result<opsurf_fmap::PrecisePointMap> {
+        let triangles = self.points.iter().map(|p| target.faces[p.face as usize]).collect();
+        let weights = self.points.iter().map(|p| p.bary).collect();
+        Ok(opsurf_fmap::PrecisePointMap::new(triangles, weights, target.n_vertices())?)
     }
 
     pub(crate) fn points_mut(&mut self) -> &mut [SurfacePoint] {

@@ -10,8 +10,8 @@ use crate::mesh::{FlowMesh, SurfaceMap};
 #[derive(Clone, Debug, PartialEq)]
 pub struct MapQuality {
     /// Source faces whose image triangle is oriented against the target surface (the normal of
-    /// `(T(x_i), T(x_j), T(x_k))` has a negative dot product with the mean target normal at the
-    /// three images). An orientation-preserving map between consistently oriented meshes has
+    /// `(T(x_i), T(x_j), T(x_k))` has a negative dot product with the sum of the target's
+    /// smooth normals at the three images, [`FlowMesh::smooth_normal`]). An orientation-preserving map between consistently oriented meshes has
     /// none; an orientation-reversing one (a symmetry) has nearly all.
     pub flipped_faces: usize,
     /// Source faces whose image has zero area (collapsed); not counted as flipped.
@@ -58,9 +58,12 @@ pub fn map_quality(
         let n = cross(a, b);
         let mut reference = [0.0; 3];
         for &v in &[i, j, k] {
-            let nf = target.normals[pts[v].face as usize];
-            for d in 0..3 {
-                reference[d] += nf[d];
+            let nv = target.smooth_normal(&pts[v]);
+            let len = dot(nv, nv).sqrt();
+            if len > 0.0 {
+                for d in 0..3 {
+                    reference[d] += nv[d] / len;
+                }
             }
         }
         let s = dot(n, reference);

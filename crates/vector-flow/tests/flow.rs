@@ -78,6 +78,10 @@ fn target_equal_to_the_initial_map_is_a_fixed_point() {
     let b = s.basis();
     let (out, info) = optimize_flow(&s.mesh, &s.fields, &b, &b, &C, &id, &FlowConfig::default()).unwrap();
     assert!(info.initial_energy < 1e-20);
+    // The fmap crate's precise-map conversion gives the same functional map.
+    let precise = id.to_precise(&s.mesh).unwrap();
+    let C2 = opsurf_fmap::p2p_to_fmap_precise(&precise, &b, &b, s.fields.k(), b.k()).unwrap();
+    assert!((C2.C_12() - C.C_12()).norm_max() < 1e-12);
     assert_eq!(info.stop, StopReason::NoDecrease);
     assert!(info.iterations[0].field_norm < 1e-8, "optimal field is zero: {:?}", info.iterations[0]);
     assert_eq!(out, id);

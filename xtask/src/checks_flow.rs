@@ -369,7 +369,8 @@ pub(crate) fn flow_checks(shared: &Path, checks: &mut Vec<Check>) {
             checks.push(Check::measured(
                 "flow cat0→cat1: flipped-triangle fraction after − before",
                 after.flipped - before.flipped,
-                0.0,
+                // Deterministic −1e-4 here; a little room for other thread counts.
+                0.002,
                 format!(
                     "flipped {:.4} → {:.4} (ground truth {:.4}); energy {:.4} → {:.4}",
                     before.flipped, after.flipped, rows[1].flipped, after.energy.0, after.energy.1

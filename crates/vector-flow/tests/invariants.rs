@@ -174,6 +174,7 @@ fn rotation_error(level: u32, theta: f64) -> f64 {
 #[test]
 fn rotation_field_rotates_by_the_analytic_angle() {
     let e: Vec<f64> = [2, 3, 4].iter().map(|&l| rotation_error(l, 1.0)).collect();
+    eprintln!("rotation by 1 rad, mean position error at levels 2, 3, 4: {e:?}");
     assert!(e[1] < 0.6 * e[0] && e[2] < 0.6 * e[1], "errors must decrease with refinement: {e:?}");
     assert!(e[2] < 0.01, "level 4 error {}", e[2]);
 }

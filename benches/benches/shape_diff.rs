@@ -1,5 +1,6 @@
-//! Shape-difference operators (opsurf-shape-diff): assembly of the parametrised operators
-//! `A(a)`, `W(x; a)` from areas and squared lengths (`assemble/<size>`), and the
+//! Shape-difference operators (opsurf-shape-diff): assembly of `W` and the Galerkin `A` from
+//! positions through the parametrised operators (`assemble/<size>`: squared lengths, areas,
+//! `W(x; a)`, `A(a)`), the same from given `(x, a)` (`assemble_from_metric/<size>`), and the
 //! source-truncated operators `Φᵀ Fᵀ O_N F Φ` versus k (`source_truncated_k<k>/<size>`, area and
 //! L²-conformal together, through a random vertex permutation so that the pull-back is not the
 //! identity shortcut).
@@ -31,6 +32,12 @@ fn shape_diff(c: &mut Criterion) {
         let area: f64 = a.iter().sum();
         assert!((A.val().iter().sum::<f64>() - area).abs() <= 1e-9 * area, "{name}: Σ A");
         c.bench_with_input(BenchmarkId::new("assemble", &name), &(), |b, ()| {
+            b.iter(|| {
+                let ops = top.operators(mesh.positions()).expect("valid mesh");
+                black_box((ops.W.val()[0], ops.A.val()[0]))
+            });
+        });
+        c.bench_with_input(BenchmarkId::new("assemble_from_metric", &name), &(), |b, ()| {
             b.iter(|| {
                 let W = top.stiffness(&x, &a).expect("positive areas");
                 let A = top.mass(&a).expect("finite areas");

@@ -105,3 +105,42 @@ fn target_truncation_converges_to_source_truncated() {
     assert!(last <= 1e-12, "k_N = n: {last:e}");
     assert!(errors[0] > 1e-3, "truncation must be visible at k_N = k_M: {errors:?}");
 }
+
+/// §2.4 in reduced bases: `D_MN · (C⁺ D_NP C)` approaches `D_MP` as the intermediate basis
+/// grows, and is exact when it is complete (k_N = n). Measured: 0.13, 9.5e-3, 5.2e-4, 4e-15
+/// at k_N = 12, 24, 48, n = 162 (k_M = 10).
+#[test]
+fn reduced_composition_up_to_truncation() {
+    let base = perturbed_icosphere(2, 0.1, 6);
+    let n = base.n_vertices();
+    let N_mesh = deform(&base, stretch);
+    let P_mesh = deform(&base, |p| [p[0] * (1.0 + 0.2 * p[2]), p[1] + 0.1 * p[0] * p[0], 0.9 * p[2]]);
+    let opts = EigsOptions::default();
+    let k_M = 10;
+    let meshes = [&base, &N_mesh, &P_mesh];
+    let ops: Vec<SurfaceOperators> = meshes.iter().map(|m| SurfaceOperators::from_mesh(m).unwrap()).collect();
+    let bases: Vec<_> =
+        meshes.iter().map(|m| laplacian_basis(m, n, MassKind::Galerkin, &opts).unwrap().0).collect();
+    let sb: Vec<ShapeBasis<'_>> = bases
+        .iter()
+        .zip(&ops)
+        .map(|(b, o)| ShapeBasis::new(b.Phi.as_ref(), &b.Lambda, o.A.as_ref()).unwrap())
+        .collect();
+    let id = PointMap::identity(n).unwrap();
+    let C_MP = p2p_to_fmap(&id, &sb[0], &sb[2], k_M, n).unwrap();
+    let D_MP = reduced(SdKind::Area, &C_MP, &bases[0].Lambda, &bases[2].Lambda).unwrap();
+    let mut errors = Vec::new();
+    for k_N in [12, 24, 48, n] {
+        let C_MN = p2p_to_fmap(&id, &sb[0], &sb[1], k_M, k_N).unwrap();
+        let C_NP = p2p_to_fmap(&id, &sb[1], &sb[2], k_N, n).unwrap();
+        let D_MN = reduced(SdKind::Area, &C_MN, &bases[0].Lambda, &bases[1].Lambda).unwrap();
+        let D_NP = reduced(SdKind::Area, &C_NP, &bases[1].Lambda, &bases[2].Lambda).unwrap();
+        let F = C_MN.C_12();
+        let F_inv = map_inverse(F).unwrap();
+        let c = compose(D_MN.as_ref(), D_NP.as_ref(), F, F_inv.as_ref()).unwrap();
+        errors.push(opsurf_shape_diff::dense::relative_frobenius(c.as_ref(), D_MP.as_ref()));
+    }
+    assert!(errors.windows(2).all(|w| w[1] < w[0]), "{errors:?}");
+    assert!(errors[3] <= 1e-10, "{errors:?}");
+    assert!(errors[0] > 1e-4, "truncation visible: {errors:?}");
+}

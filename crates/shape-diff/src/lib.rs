@@ -45,6 +45,10 @@
 //! area-weighted vertex normals; the extrinsic operators `V^E`, `R^E` are the shape differences
 //! of the offset pair. Continuous area element: `dA_t = (1 + 2tH + t²K) dA`.
 //!
+//! **Collections** ([`collection`]): the operators of every pose of a fixed-connectivity
+//! sequence relative to a base, intrinsic and offset, and their PCA embedding (what
+//! `opsurf shape-diff` and `cargo xtask verify` run on the Sumner–Popović sequences).
+//!
 //! **Shape space** ([`shape_space`], spec §2.5): PCA of the features `vec(D_i − D_id)` of a
 //! collection's differences to a base, or classical MDS on `‖D_i − D_j‖_F`; principal
 //! directions are synthesised as functions `Φ v` on the base.
@@ -93,6 +97,14 @@
 //! * D_C assumes connected meshes (null space of W = constants); on a disconnected mesh the
 //!   pseudo-inverse still removes every component's constant.
 //! * One vertex-normal rule for offsets (area-weighted); the offset distance is one global t.
+//!   On real scans a handful of faces whose vertex normals disagree strongly invert already at
+//!   t ≈ 0.005 mean edge lengths, so [`OffsetRule`] halves t five to seven times on the Sumner
+//!   meshes (t = 1.3e-4 on the horse, 1.1e-5 on the cat) and the extrinsic signal is then
+//!   small; a rule tolerating a few inverted faces is not implemented.
+//! * The inversion test compares face normals, so an offset that maps a face to its point
+//!   reflection (t < −2r on a sphere) is not detected.
+//! * Composition in the form `D_MP = D_MN (F⁻¹ D_NP F)` holds for `Area` and
+//!   `ConformalRustamov`; for `ConformalL2` the identity is `R_MP = V_MN (F⁻¹ R_NP F)` (tested).
 //! * The unified/infinitesimal operators of ch. 8 and the volumetric alternatives of §3.7 are
 //!   not implemented.
 

@@ -2,7 +2,7 @@
 //! "parameterizing intrinsic variability"; spec §2.5): PCA of the operator features, classical
 //! MDS on operator distances, and principal directions synthesised as functions on the base.
 //!
-//! Recipe [D]:
+//! Recipe (spec tag \[D\], our derivation):
 //! 1. For every shape S_i, operators `D_{b,i}` (k × k, one block b per kind: area, conformal,
 //!    offset, …) from the base M, all in the base's basis.
 //! 2. Feature row `f_i = [vec(D_{b,i} − D_b^id) / s_b]_b`, with `D_b^id` the operator of the

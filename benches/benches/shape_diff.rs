@@ -21,7 +21,8 @@ fn shape_diff(c: &mut Criterion) {
     let quick = std::env::var_os("OPSURF_BENCH_QUICK").is_some();
     let explicit = std::env::var_os("OPSURF_BENCH_SIZES").is_some();
     for (name, mesh) in bench_meshes() {
-        if !explicit && !(name == "5k" || (!quick && name == "50k")) {
+        let default_size = name == "5k" || (!quick && name == "50k");
+        if !(explicit || default_size) {
             continue;
         }
         let top = Topology::from_mesh(&mesh);

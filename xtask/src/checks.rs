@@ -28,8 +28,24 @@ pub(crate) const GROUPS: &[Group] = &[
         run: cat0_fields,
     },
     Group {
+        name: "learning: weights, stable subspace, held-out geodesic errors (ch. 5)",
+        run: crate::checks_learning::learning,
+    },
+    Group {
+        name: "vector-field flow: cat0→cat1 map improvement (§6.7b)",
+        run: crate::checks_flow::flow_checks,
+    },
+    Group {
         name: "shape differences of the pose sequences (k = 100, intrinsic + offset)",
         run: crate::checks_shape_diff::sequences,
+    },
+    Group {
+        name: "reconstruct: full-basis recovery on the sequences",
+        run: crate::checks_reconstruct::full_basis,
+    },
+    Group {
+        name: "reconstruct: truncated reconstruction on the sequences",
+        run: crate::checks_reconstruct::truncated,
     },
 ];
 

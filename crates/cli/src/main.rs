@@ -8,22 +8,38 @@
 //! * `opsurf descriptors MESH --kind hks|wks [-k K] [-n N] --out FILE.npy` writes HKS or WKS;
 //! * `opsurf geodesic MESH --source I [--out FILE.npy] [--colored FILE.ply]` computes
 //!   geodesic distances by the heat method;
+//! * `opsurf flow SOURCE TARGET --fmap FILE [--init identity|symmetry|MAP.txt] --out DIR` flows a
+//!   continuous map along vector fields towards a functional map (vector-field flow);
 //! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh;
+//! * `opsurf render MESH --out FILE.png [--field FILE.npy]` draws a PNG picture of a mesh.
+//! * `opsurf match SOURCE TARGET --out DIR [--k K] [--gt …]` computes a dense correspondence
+//!   (functional maps: WKS fit, ZoomOut) and writes the map, the functional map, a report and
+//!   coloured meshes to DIR;
+//! * `opsurf eval MAP --source S --target T --gt GT` computes the geodesic error of a map.
+//! * `opsurf learn --train PAIRS_FILE --out model.json` learns descriptor weights and a stable
+//!   subspace from pairs with ground truth (thesis ch. 5).
 //! * `opsurf render MESH --out FILE.png [--field FILE.npy]` draws a PNG picture of a mesh;
 //! * `opsurf shape-diff BASE SHAPE... --k K --out DIR` writes the shape difference operators of
 //!   every shape relative to the base and the PCA shape space of the collection.
+//! * `opsurf reconstruct BASE --operators DIR --out FILE` reconstructs a shape from the
+//!   truncated shape differences written by `opsurf shape-diff`, with a residual report.
 //!
 //! Errors are printed to stderr as `error: …` and the exit status is 1.
 //! Messages about progress go to stderr (silenced by `--quiet`); results go to stdout or files.
 
 mod basis;
 mod descriptors;
+mod eval;
+mod flow;
 mod generate;
 mod geodesic;
 mod info;
+mod match_cmd;
+mod learn;
 mod progress;
 mod render;
 mod shape_diff;
+mod reconstruct;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -50,6 +66,9 @@ enum Command {
     Descriptors(descriptors::DescriptorArgs),
     /// Geodesic distances from source vertices (heat method), as .npy or text.
     Geodesic(geodesic::GeodesicArgs),
+    /// Flow a continuous map along tangent vector fields until its functional map approaches
+    /// a given one (thesis ch. 6); writes barycentric and vertex maps.
+    Flow(flow::FlowArgs),
     /// Write an analytic mesh (icosphere, torus, grid); the format follows the extension.
     Generate(generate::GenerateArgs),
     /// Shape difference operators (area, conformal, offset) of shapes relative to a base, and
@@ -57,6 +76,15 @@ enum Command {
     ShapeDiff(shape_diff::ShapeDiffArgs),
     /// Draw a mesh to PNG, coloured by position or by a per-vertex scalar field (.npy).
     Render(render::RenderArgs),
+    /// Match SOURCE to TARGET (functional maps + ZoomOut) and write the maps, a report and
+    /// coloured meshes to a directory.
+    Match(match_cmd::MatchArgs),
+    /// Geodesic error of a SOURCE → TARGET vertex map against ground truth.
+    Eval(eval::EvalArgs),
+    /// Learn descriptor weights and a stable subspace from training pairs with ground truth.
+    Learn(learn::LearnArgs),
+    /// Reconstruct a shape from its truncated (intrinsic + offset) shape differences.
+    Reconstruct(reconstruct::ReconstructArgs),
 }
 
 fn main() -> ExitCode {
@@ -74,8 +102,13 @@ fn main() -> ExitCode {
         Command::Descriptors(args) => descriptors::run(args, cli.quiet),
         Command::Geodesic(args) => geodesic::run(args, cli.quiet),
         Command::Generate(args) => generate::run(args, cli.quiet),
+        Command::Flow(args) => flow::run(args, cli.quiet),
         Command::ShapeDiff(args) => shape_diff::run(args, cli.quiet),
         Command::Render(args) => render::run(args),
+        Command::Match(args) => match_cmd::run(args, cli.quiet),
+        Command::Eval(args) => eval::run(args, cli.quiet),
+        Command::Learn(args) => learn::run(args, cli.quiet),
+        Command::Reconstruct(args) => reconstruct::run(args, cli.quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

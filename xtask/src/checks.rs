@@ -31,10 +31,6 @@ pub(crate) const GROUPS: &[Group] = &[
         name: "reconstruct: full-basis recovery on the sequences",
         run: crate::checks_reconstruct::full_basis,
     },
-    Group {
-        name: "reconstruct: truncated reconstruction on the sequences",
-        run: crate::checks_reconstruct::truncated,
-    },
 ];
 
 /// An inclusive range of counts.

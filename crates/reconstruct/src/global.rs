@@ -371,6 +371,7 @@ pub fn offset_positions(topo: &Topology, X: &[[f64; 3]], t: f64) -> Result<Vec<[
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use opsurf_mesh_io::generate::perturbed_icosphere;

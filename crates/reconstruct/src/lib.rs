@@ -82,8 +82,12 @@
 //!   the floor, re-solve), not a full NNLS with multiplier checks; lengths are checked against
 //!   the triangle inequality but not projected onto it.
 //! * The global reconstruction has no smoothness regulariser on `X − X_M` (only the LM
-//!   damping), uses one offset distance per term, and costs `O(n k²)` per CG iteration, so
-//!   large k on large meshes is slow (see the benchmarks).
+//!   damping), an unpreconditioned CG inner solve, and costs `O(n k²)` per CG iteration.
+//!   It works on small synthetic deformations (162 vertices, twist + stretch: offsets beat
+//!   intrinsic), but on the Sumner poses (large limb motions, n = 5k–8k) it lowers the operator
+//!   energy 5–50× while the vertex error barely moves (lion-03, k = 25: 0.1172 → 0.1171
+//!   RMS/√area for both variants): reconstruction of real poses from truncated operators is
+//!   not achieved yet.
 //! * Tetrahedral meshes are not handled (W is not linear in squared lengths at fixed volumes).
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 

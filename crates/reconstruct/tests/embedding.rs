@@ -2,6 +2,8 @@
 //! §3.10 (global reconstruction from truncated operators), Jacobians vs finite differences,
 //! and Procrustes.
 
+#![allow(clippy::unwrap_used, clippy::needless_range_loop)]
+
 use opsurf_fem_operators::MassKind;
 use opsurf_mesh_io::TriMesh;
 use opsurf_mesh_io::generate::{grid, perturbed_icosphere};

@@ -1,5 +1,7 @@
 //! Spec §9 item 6: full-basis recovery of areas and squared lengths, and the octahedron's rank.
 
+#![allow(clippy::unwrap_used, clippy::needless_range_loop)]
+
 use faer::Mat;
 use faer::linalg::solvers::Solve;
 use opsurf_fem_operators::{MassKind, mass, stiffness};

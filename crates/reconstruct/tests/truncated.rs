@@ -1,6 +1,8 @@
 //! Spec §9 item 7: source-truncated recovery is exact iff k(k+1)/2 ≥ m (areas) and
 //! k(k−1)/2 ≥ |E| (lengths); §3.5: source-and-target truncation converges to it.
 
+#![allow(clippy::unwrap_used, clippy::needless_range_loop)]
+
 use faer::Mat;
 use opsurf_fem_operators::{MassKind, mass, stiffness};
 use opsurf_mesh_io::TriMesh;
@@ -148,7 +150,7 @@ fn target_truncation_converges_to_source_truncation() {
     let D_C = Mat::from_fn(k_M, k_M, |i, j| if i == 0 { 0.0 } else { R_src[(i, j)] / bM.Lambda[i] });
     let back = rustamov_to_l2(D_C.as_ref(), &bM.Lambda).unwrap();
     assert!(
-        (&back.submatrix(1, 0, k_M - 1, k_M) - R_src.submatrix(1, 0, k_M - 1, k_M)).norm_l2()
+        (back.submatrix(1, 0, k_M - 1, k_M) - R_src.submatrix(1, 0, k_M - 1, k_M)).norm_l2()
             < 1e-10 * R_src.norm_l2()
     );
 }

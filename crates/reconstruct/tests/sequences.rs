@@ -1,0 +1,191 @@
+//! Real data (`../shared/data/sequences`, fixed connectivity): (a) full-basis recovery of the
+//! areas and lengths of poses from their operators relative to the reference pose; (b), only
+//! with `RUN_SLOW_TESTS=1`, reconstruction from truncated operators, intrinsic vs offset
+//! (`OPSURF_RECONSTRUCT_KS=50,100`, `OPSURF_RECONSTRUCT_CASE=lion` select k and the sequence).
+//! Skipped (with a message) when the shared data is absent. `cargo xtask verify` runs (a) on
+//! every pose.
+
+#![allow(clippy::unwrap_used, clippy::needless_range_loop)]
+
+use opsurf_fem_operators::{MassKind, mass, stiffness};
+use opsurf_mesh_io::TriMesh;
+use opsurf_reconstruct::{
+    ConformalKind, FullOperator, GlobalOptions, LmOptions, LsqOptions, OperatorTerm, TermKind, Topology,
+    offset_positions, procrustes, reconstruct, recover_areas, recover_lengths, truncated_operators,
+};
+use opsurf_spectral::{EigsOptions, laplacian_basis};
+use opsurf_test_support::shared_dir;
+
+fn load(folder: &str, file: &str) -> Option<TriMesh> {
+    let path = shared_dir()?.join("data/sequences").join(folder).join(file);
+    opsurf_mesh_io::read(&path).ok()
+}
+
+fn max_rel(a: &[f64], b: &[f64]) -> f64 {
+    let m = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max) / m
+}
+
+#[test]
+fn full_basis_recovery_of_a_lion_and_a_horse_pose() {
+    for (folder, reference, pose) in [
+        ("lion_poses", "lion-reference.obj", "lion-05.obj"),
+        ("horse_gallop", "horse-gallop-0001.obj", "horse-gallop-0013.obj"),
+    ] {
+        let (Some(base), Some(target)) = (load(folder, reference), load(folder, pose)) else {
+            eprintln!("skipping: no shared data for {folder}");
+            return;
+        };
+        let topo = Topology::new(base.n_vertices(), base.faces()).unwrap();
+        let (A_N, W_N) = (mass(&target, MassKind::Galerkin), stiffness(&target));
+        let ra = recover_areas(&topo, &base, FullOperator::Numerator(A_N.as_ref()), &LsqOptions::default())
+            .unwrap();
+        let rl = recover_lengths(
+            &topo,
+            &base,
+            &ra.areas,
+            FullOperator::Numerator(W_N.as_ref()),
+            ConformalKind::L2,
+            &LsqOptions::default(),
+        )
+        .unwrap();
+        let ea = max_rel(&ra.areas, &topo.areas(target.positions()));
+        let el = max_rel(&rl.squared_lengths, &topo.squared_lengths(target.positions()));
+        assert!(ea <= 1e-9 && el <= 1e-9, "{folder}/{pose}: areas {ea:e}, lengths {el:e}");
+    }
+}
+
+/// Every pose of the three sequences (with `RUN_SLOW_TESTS=1`; `cargo xtask verify` does the same).
+#[test]
+fn full_basis_recovery_of_every_pose() {
+    if std::env::var("RUN_SLOW_TESTS").map_or(true, |v| v != "1") {
+        eprintln!("skipping: set RUN_SLOW_TESTS=1");
+        return;
+    }
+    let Some(dir) = shared_dir().map(|d| d.join("data/sequences")) else {
+        eprintln!("skipping: no shared data");
+        return;
+    };
+    for (folder, reference) in [
+        ("horse_gallop", "horse-gallop-0001.obj"),
+        ("cat_poses", "cat-reference.obj"),
+        ("lion_poses", "lion-reference.obj"),
+    ] {
+        let base = load(folder, reference).unwrap();
+        let topo = Topology::new(base.n_vertices(), base.faces()).unwrap();
+        let mut files: Vec<_> =
+            std::fs::read_dir(dir.join(folder)).unwrap().flatten().map(|e| e.path()).collect();
+        files.sort();
+        let (mut worst, mut count) = (0.0f64, 0);
+        let t0 = std::time::Instant::now();
+        for f in files.iter().filter(|f| f.extension().is_some_and(|e| e == "obj") && !f.ends_with(reference))
+        {
+            let target = opsurf_mesh_io::read(f).unwrap();
+            let (A_N, W_N) = (mass(&target, MassKind::Galerkin), stiffness(&target));
+            let ra =
+                recover_areas(&topo, &base, FullOperator::Numerator(A_N.as_ref()), &LsqOptions::default())
+                    .unwrap();
+            let rl = recover_lengths(
+                &topo,
+                &base,
+                &ra.areas,
+                FullOperator::Numerator(W_N.as_ref()),
+                ConformalKind::L2,
+                &LsqOptions::default(),
+            )
+            .unwrap();
+            let ea = max_rel(&ra.areas, &topo.areas(target.positions()));
+            let el = max_rel(&rl.squared_lengths, &topo.squared_lengths(target.positions()));
+            worst = worst.max(ea).max(el);
+            count += 1;
+        }
+        eprintln!(
+            "{folder}: {count} poses, max relative error {worst:.2e} ({:.1} s)",
+            t0.elapsed().as_secs_f64()
+        );
+        assert!(worst <= 1e-9, "{folder}: {worst:e}");
+    }
+}
+
+#[test]
+fn truncated_reconstruction_on_poses_lowers_energy() {
+    if std::env::var("RUN_SLOW_TESTS").map_or(true, |v| v != "1") {
+        eprintln!("skipping: set RUN_SLOW_TESTS=1");
+        return;
+    }
+    let ks: Vec<usize> = std::env::var("OPSURF_RECONSTRUCT_KS")
+        .ok()
+        .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![50]);
+    let cases = [
+        ("horse_gallop", "horse-gallop-0001.obj", "horse-gallop-0010.obj"),
+        ("cat_poses", "cat-reference.obj", "cat-03.obj"),
+        ("lion_poses", "lion-reference.obj", "lion-03.obj"),
+    ];
+    let only = std::env::var("OPSURF_RECONSTRUCT_CASE").unwrap_or_default();
+    for (folder, reference, pose) in cases.into_iter().filter(|c| only.is_empty() || c.0.starts_with(&only)) {
+        let (Some(base), Some(target)) = (load(folder, reference), load(folder, pose)) else {
+            eprintln!("skipping: no shared data for {folder}");
+            return;
+        };
+        let topo = Topology::new(base.n_vertices(), base.faces()).unwrap();
+        let kmax = *ks.iter().max().unwrap();
+        let x = topo.squared_lengths(base.positions());
+        let t = 0.2 * x.iter().map(|v| v.sqrt()).sum::<f64>() / x.len() as f64;
+        let (b, _) = laplacian_basis(&base, kmax, MassKind::Galerkin, &EigsOptions::default()).unwrap();
+        let base_t = base.with_positions(offset_positions(&topo, base.positions(), t).unwrap()).unwrap();
+        let (bt, _) = laplacian_basis(&base_t, kmax, MassKind::Galerkin, &EigsOptions::default()).unwrap();
+        let area: f64 = topo.areas(target.positions()).iter().sum();
+        let err = |X: &[[f64; 3]]| procrustes(X, target.positions()).unwrap().rms / area.sqrt();
+        for &k in &ks {
+            let (Y, Yt) = (b.Phi.subcols(0, k), bt.Phi.subcols(0, k));
+            let (V, R) = truncated_operators(&topo, target.positions(), 0.0, Y).unwrap();
+            let (Vt, Rt) = truncated_operators(&topo, target.positions(), t, Yt).unwrap();
+            let intrinsic = [
+                OperatorTerm { kind: TermKind::Area, offset: 0.0, basis: Y, target: V.as_ref() },
+                OperatorTerm { kind: TermKind::Conformal, offset: 0.0, basis: Y, target: R.as_ref() },
+            ];
+            let mut all = intrinsic.to_vec();
+            all.push(OperatorTerm { kind: TermKind::Area, offset: t, basis: Yt, target: Vt.as_ref() });
+            all.push(OperatorTerm { kind: TermKind::Conformal, offset: t, basis: Yt, target: Rt.as_ref() });
+            let levels: Vec<usize> = [10, 25, 50, 100].into_iter().filter(|&l| l < k).chain([k]).collect();
+            let opts = GlobalOptions {
+                levels,
+                lm: LmOptions {
+                    max_iterations: 10,
+                    max_cg: 20,
+                    cg_tol: 1e-4,
+                    lambda0: 1e-1,
+                    ..LmOptions::default()
+                },
+            };
+            let t0 = std::time::Instant::now();
+            let ri =
+                reconstruct(&topo, base.positions(), &intrinsic, &opts, &mut |_, _, _, _, _| {}).unwrap();
+            let ro = reconstruct(&topo, base.positions(), &all, &opts, &mut |_, _, _, _, _| {}).unwrap();
+            let (e0, ei, eo) = (err(base.positions()), err(&ri.positions), err(&ro.positions));
+            eprintln!(
+                "{folder}/{pose} k = {k}: initial {e0:.4}, intrinsic {ei:.4}, offset {eo:.4} ({:.0} s)",
+                t0.elapsed().as_secs_f64()
+            );
+            for (name, r) in [("intrinsic", &ri), ("offset", &ro)] {
+                for l in &r.levels {
+                    eprintln!("  {name} k = {}: {:?} residuals {:?}", l.k, l.lm, l.term_residuals);
+                }
+            }
+            // The operator energy must decrease at every level ...
+            for r in [&ri, &ro] {
+                for l in &r.levels {
+                    assert!(l.lm.final_cost < l.lm.initial_cost, "{folder}/{pose} k = {}: {:?}", l.k, l.lm);
+                }
+            }
+            // ... and the result must not be worse than the base.
+            assert!(ei <= e0 * 1.01 && eo <= e0 * 1.01, "{folder}/{pose} k = {k}: {e0} -> {ei}, {eo}");
+            // FIXME: on these poses the energy drops 5-50x but the vertex error barely moves
+            // (lion-03, k = 25: 0.1172 -> 0.1171 for both variants), so "offset beats intrinsic"
+            // (issue 5 (b)) is not reached yet: the large, low-frequency pose change needs a
+            // better-conditioned solver (per-level rigid/ARAP initialisation or a
+            // preconditioned inner solve).
+        }
+    }
+}

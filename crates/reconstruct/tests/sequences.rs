@@ -98,6 +98,13 @@ fn full_basis_recovery_of_every_pose() {
             let el = max_rel(&rl.squared_lengths, &topo.squared_lengths(target.positions()));
             worst = worst.max(ea).max(el);
             count += 1;
+            if ea.max(el) > 1e-10 {
+                eprintln!(
+                    "  {}: areas {ea:.2e} (null {}, ratio {:.1e}, {} steps) lengths {el:.2e} (null {}, ratio {:.1e}, {} steps, residual {:.1e})",
+                    f.display(), ra.info.null_dim, ra.info.sigma_ratio, ra.info.refinements,
+                    rl.info.null_dim, rl.info.sigma_ratio, rl.info.refinements, rl.info.relative_residual
+                );
+            }
         }
         eprintln!(
             "{folder}: {count} poses, max relative error {worst:.2e} ({:.1} s)",

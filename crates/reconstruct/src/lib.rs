@@ -74,6 +74,12 @@
 //! assert!(err < 1e-11);
 //! ```
 //!
+//! **Deformations** ([`deform`], thesis ch. 8, spec §4.5–4.6): recovery of a displacement field
+//! U from its infinitesimal shape difference, in a per-coordinate basis (`U = Ψα`, a 3q × 3q
+//! Gram system) or in the full basis (iterated Tikhonov on `LᵀL`, minimum-norm, so modulo rigid
+//! motions), rigid-motion removal, transport of operators by a functional map (`C D_M C⁺`) and
+//! stepped deformation transfer.
+//!
 //! # Current limitations
 //!
 //! * F must be a vertex bijection (or the identity): soft or non-bijective maps (spec §3.3,
@@ -87,6 +93,8 @@
 //! * Tetrahedral meshes are not handled (W is not linear in squared lengths at fixed volumes).
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod deform;
+mod deform_transfer;
 mod embed;
 mod error;
 mod full;

@@ -49,6 +49,15 @@
 //! collection's differences to a base, or classical MDS on `‖D_i − D_j‖_F`; principal
 //! directions are synthesised as functions `Φ v` on the base.
 //!
+//! **Deformation fields as operators** (thesis ch. 8, spec §4; [`deform`]): for the undeformed
+//! shape M (triangles or tetrahedra, [`Deformable`]), the unified shape difference
+//! `S(X_N) = Σ_T μ_T^M G_T(X_N)ᵀ G_T(X_N)` (= W_M iff isometric) and its derivative along a
+//! displacement field U, the infinitesimal shape difference
+//! `Δ_U = −Σ_T μ_T G_Tᵀ (J_T + J_Tᵀ) G_T` (`J_T = Σ_c u_c ∇φ_cᵀ`; Jacobian and edge forms), linear
+//! in U, zero on rigid motions, `Δ_X = −2W`; the rates `Ȧ`, `Ẇ`, the first-order offset term of
+//! open surfaces, and the basis operators `B_ic = Φᵀ Δ_{ψ_i e_c} Φ` ([`BasisOperators`]).
+//! Recovery of U and transfer live in `opsurf_reconstruct::deform`.
+//!
 //! # Conventions
 //!
 //! * M is "shape 1" and N "shape 2" of `opsurf_fmap`: the vertex map is a
@@ -100,6 +109,10 @@
 
 pub mod algebra;
 pub mod collection;
+pub mod deform;
+mod deform_basis;
+#[cfg(test)]
+mod deform_tests;
 pub mod dense;
 mod error;
 pub mod offset;
@@ -107,6 +120,8 @@ mod sd;
 pub mod shape_space;
 mod topology;
 
+pub use deform::{Deformable, DeformableSolid, DeformableSurface, Element};
+pub use deform_basis::BasisOperators;
 pub use error::{Error, Result};
 pub use offset::{OffsetInfo, OffsetRule, OffsetSurface};
 pub use sd::{

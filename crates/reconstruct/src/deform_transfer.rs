@@ -1,0 +1,287 @@
+//! Full-field recovery from a *truncated* operator (matrix-free CG) and stepped deformation
+//! transfer (spec part 2 §4.5–4.6), re-exported by [`crate::deform`].
+//!
+//! Truncated recovery: `min_u ‖Φᵀ Δ_u Φ − D*‖_F² + μ uᵀ(W ⊗ I₃)u` over all 3n coordinates of u,
+//! by conjugate gradients on the normal equations. With `L` the linear map `u ↦ values(Δ_u)`
+//! on the sparsity pattern P of W: `L_k u = Φᵀ Δ(L u) Φ` and `L_kᵀ R = Lᵀ values_P(Φ R Φᵀ)`, so one
+//! iteration costs O(nnz(L) + nnz(P)·k + n k²) and no dense 3n × 3n matrix is formed.
+
+use crate::deform::{Conjugation, conjugate};
+use crate::error::{Error, Result};
+use faer::sparse::{SparseColMat, SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Col, Mat, MatRef};
+
+/// Options of [`recover_truncated`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TruncatedOptions {
+    /// Smoothness weight μ on `uᵀ(W ⊗ I₃)u`, relative to the operator scale (default 1e-6).
+    pub mu_smooth: f64,
+    /// Maximum CG iterations (default 500).
+    pub max_iterations: usize,
+    /// Relative residual tolerance of the normal equations (default 1e-10).
+    pub tol: f64,
+}
+
+impl Default for TruncatedOptions {
+    fn default() -> Self {
+        TruncatedOptions { mu_smooth: 1e-6, max_iterations: 500, tol: 1e-10 }
+    }
+}
+
+/// Facts about a truncated recovery.
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub struct TruncatedInfo {
+    /// CG iterations performed.
+    pub iterations: usize,
+    /// Whether the CG tolerance was reached.
+    pub converged: bool,
+    /// `‖Φᵀ Δ_u Φ − D*‖_F / ‖D*‖_F`.
+    pub relative_residual: f64,
+}
+
+/// Applies `u ↦ Φᵀ Δ_u Φ` and its adjoint.
+struct TruncatedMap<'a> {
+    L: SparseColMatRef<'a, usize, f64>,
+    pattern: SymbolicSparseColMatRef<'a, usize>,
+    Phi: MatRef<'a, f64>,
+}
+
+impl TruncatedMap<'_> {
+    fn forward(&self, u: &Col<f64>) -> Mat<f64> {
+        let vals = self.L * u;
+        let D =
+            SparseColMat::new(self.pattern.to_owned().expect("pattern copy"), vals.iter().copied().collect());
+        let DPhi = D.as_ref() * self.Phi;
+        self.Phi.transpose() * &DPhi
+    }
+
+    fn adjoint(&self, R: &Mat<f64>) -> Col<f64> {
+        let PR = self.Phi * R;
+        let n = self.pattern.ncols();
+        let k = self.Phi.ncols();
+        let mut vals = Vec::with_capacity(self.pattern.row_idx().len());
+        for j in 0..n {
+            for i in self.pattern.row_idx_of_col(j) {
+                vals.push((0..k).map(|p| PR[(i, p)] * self.Phi[(j, p)]).sum::<f64>());
+            }
+        }
+        self.L.transpose() * Col::from_fn(vals.len(), |r| vals[r])
+    }
+}
+
+fn smooth_apply(W: Option<SparseColMatRef<'_, usize, f64>>, w: f64, u: &Col<f64>) -> Col<f64> {
+    let p = u.nrows();
+    let mut out = Col::zeros(p);
+    if let (Some(W), true) = (W, w > 0.0) {
+        for j in 0..W.ncols() {
+            for (i, v) in W.row_idx_of_col(j).zip(W.val_of_col(j)) {
+                for d in 0..3 {
+                    out[3 * i + d] += w * v * u[3 * j + d];
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Recovers the full field U (n × 3) whose truncated operator `Φᵀ Δ_U Φ` best fits `D_target`
+/// (k × k), with `L` = `Deformable::linear_map()` (nnz × 3n), `pattern` the sparsity of the
+/// operators (that of W), `Phi` the n × k function basis and `W` the stiffness for the
+/// smoothness term. CG starts from 0, so unseen directions (rigid motions, fields invisible to
+/// the k functions) stay at their minimum-norm value 0 up to the smoothness term.
+///
+/// # Errors
+/// [`Error::DimensionMismatch`] for inconsistent sizes, [`Error::NonFinite`] for NaN in
+/// `D_target`, [`Error::InvalidParameter`] for bad options.
+pub fn recover_truncated(
+    L: SparseColMatRef<'_, usize, f64>,
+    pattern: SymbolicSparseColMatRef<'_, usize>,
+    Phi: MatRef<'_, f64>,
+    D_target: MatRef<'_, f64>,
+    W: Option<SparseColMatRef<'_, usize, f64>>,
+    options: &TruncatedOptions,
+) -> Result<(Vec<[f64; 3]>, TruncatedInfo)> {
+    let n = pattern.ncols();
+    if L.ncols() != 3 * n || L.nrows() != pattern.row_idx().len() {
+        return Err(Error::DimensionMismatch {
+            what: "linear map columns (3n)",
+            expected: 3 * n,
+            got: L.ncols(),
+        });
+    }
+    if Phi.nrows() != n {
+        return Err(Error::DimensionMismatch { what: "basis rows", expected: n, got: Phi.nrows() });
+    }
+    let k = Phi.ncols();
+    if D_target.nrows() != k || D_target.ncols() != k {
+        return Err(Error::DimensionMismatch {
+            what: "target operator size (k)",
+            expected: k,
+            got: D_target.nrows(),
+        });
+    }
+    for j in 0..k {
+        for i in 0..k {
+            if !D_target[(i, j)].is_finite() {
+                return Err(Error::NonFinite {
+                    what: "target operator",
+                    index: i * k + j,
+                    value: D_target[(i, j)],
+                });
+            }
+        }
+    }
+    if !(options.mu_smooth.is_finite() && options.mu_smooth >= 0.0) {
+        return Err(Error::InvalidParameter {
+            name: "mu_smooth",
+            value: options.mu_smooth,
+            reason: "must be finite and non-negative",
+        });
+    }
+    let map = TruncatedMap { L, pattern, Phi };
+    let b = map.adjoint(&D_target.to_owned());
+    // Scale of the smoothness term: ‖L_kᵀ L_k‖ estimated by a few power iterations vs ‖W‖.
+    let mut v = Col::from_fn(3 * n, |i| 1.0 + (i % 7) as f64 * 0.1);
+    let mut lam = 0.0;
+    for _ in 0..8 {
+        let nv = v.norm_l2();
+        v = Col::from_fn(3 * n, |i| v[i] / nv);
+        let Av = map.adjoint(&map.forward(&v));
+        lam = Av.norm_l2();
+        v = Av;
+    }
+    let w_scale = match W {
+        Some(W) => {
+            let mut m = 0.0f64;
+            for j in 0..W.ncols() {
+                for (i, x) in W.row_idx_of_col(j).zip(W.val_of_col(j)) {
+                    if i == j {
+                        m = m.max(*x);
+                    }
+                }
+            }
+            m
+        }
+        None => 1.0,
+    };
+    let w = options.mu_smooth * lam / w_scale.max(f64::MIN_POSITIVE);
+    let apply = |x: &Col<f64>| -> Col<f64> { map.adjoint(&map.forward(x)) + smooth_apply(W, w, x) };
+    let mut x = Col::<f64>::zeros(3 * n);
+    let mut r = b.clone();
+    let mut p = r.clone();
+    let mut rr = r.squared_norm_l2();
+    let b_norm = b.norm_l2().max(f64::MIN_POSITIVE);
+    let (mut iterations, mut converged) = (0, rr.sqrt() <= options.tol * b_norm);
+    while !converged && iterations < options.max_iterations {
+        iterations += 1;
+        let Ap = apply(&p);
+        let pAp = p.transpose() * &Ap;
+        if !(pAp > 0.0) {
+            break;
+        }
+        let a = rr / pAp;
+        x += faer::Scale(a) * &p;
+        r -= faer::Scale(a) * &Ap;
+        let rr_new = r.squared_norm_l2();
+        converged = rr_new.sqrt() <= options.tol * b_norm;
+        p = &r + faer::Scale(rr_new / rr) * &p;
+        rr = rr_new;
+    }
+    let R = map.forward(&x) - D_target;
+    let dn = D_target.norm_l2();
+    let relative_residual = if dn > 0.0 { R.norm_l2() / dn } else { R.norm_l2() };
+    let U = (0..n).map(|v| [x[3 * v], x[3 * v + 1], x[3 * v + 2]]).collect();
+    Ok((U, TruncatedInfo { iterations, converged, relative_residual }))
+}
+
+/// Options of [`transfer`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TransferOptions {
+    /// Number of time steps T the source motion is split into (default 8).
+    pub steps: usize,
+    /// How operators are carried by the map (default `C D C⁺`).
+    pub conjugation: Conjugation,
+}
+
+impl Default for TransferOptions {
+    fn default() -> Self {
+        TransferOptions { steps: 8, conjugation: Conjugation::PseudoInverse }
+    }
+}
+
+/// One time step of a transfer.
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub struct TransferStep {
+    /// `‖D_M‖_F` of the source step operator.
+    pub source_norm: f64,
+    /// Relative residual of the target recovery in this step.
+    pub relative_residual: f64,
+    /// RMS of the recovered target step displacement.
+    pub step_rms: f64,
+}
+
+/// Stepped deformation transfer (spec §4.6): for s = 0..T, the source step operator
+/// `D_M^s = source(s)` (k_M × k_M, e.g. `Φ_Mᵀ Δ_{U/T}(X_{s+½}) Φ_M`) is carried to the target
+/// (`C D_M^s C⁺`), the target step `U_N^s = recover(Y_s, D_N^s)` is recovered at the current
+/// target geometry `Y_s`, and `Y_{s+1} = Y_s + U_N^s`. Returns the final target positions.
+///
+/// `on_step` is called after every step (progress reporting).
+///
+/// # Errors
+/// [`Error::InvalidParameter`] for zero steps, and whatever the closures or [`conjugate`]
+/// return (converted into E).
+pub fn transfer<E, S, R, P>(
+    Y0: &[[f64; 3]],
+    C: MatRef<'_, f64>,
+    mut source: S,
+    mut recover: R,
+    mut on_step: P,
+    options: &TransferOptions,
+) -> std::result::Result<(Vec<[f64; 3]>, Vec<TransferStep>), E>
+where
+    E: From<Error>,
+    S: FnMut(usize) -> std::result::Result<Mat<f64>, E>,
+    R: FnMut(&[[f64; 3]], MatRef<'_, f64>) -> std::result::Result<(Vec<[f64; 3]>, f64), E>,
+    P: FnMut(usize, &TransferStep),
+{
+    if options.steps == 0 {
+        return Err(Error::InvalidParameter {
+            name: "steps",
+            value: 0.0,
+            reason: "at least one step is needed",
+        }
+        .into());
+    }
+    let mut Y = Y0.to_vec();
+    let mut log = Vec::with_capacity(options.steps);
+    for s in 0..options.steps {
+        let D_M = source(s)?;
+        let D_N = conjugate(D_M.as_ref(), C, options.conjugation)?;
+        let (U, relative_residual) = recover(&Y, D_N.as_ref())?;
+        if U.len() != Y.len() {
+            return Err(Error::DimensionMismatch {
+                what: "recovered field rows",
+                expected: Y.len(),
+                got: U.len(),
+            }
+            .into());
+        }
+        let mut sq = 0.0;
+        for (y, u) in Y.iter_mut().zip(&U) {
+            for d in 0..3 {
+                y[d] += u[d];
+                sq += u[d] * u[d];
+            }
+        }
+        let step = TransferStep {
+            source_norm: D_M.norm_l2(),
+            relative_residual,
+            step_rms: (sq / Y.len().max(1) as f64).sqrt(),
+        };
+        on_step(s, &step);
+        log.push(step);
+    }
+    Ok((Y, log))
+}

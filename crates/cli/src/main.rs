@@ -11,7 +11,9 @@
 //! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh;
 //! * `opsurf render MESH --out FILE.png [--field FILE.npy]` draws a PNG picture of a mesh;
 //! * `opsurf shape-diff BASE SHAPE... --k K --out DIR` writes the shape difference operators of
-//!   every shape relative to the base and the PCA shape space of the collection.
+//!   every shape relative to the base and the PCA shape space of the collection;
+//! * `opsurf transfer SOURCE_REST SOURCE_POSE TARGET_REST --out pose.ply [--map FILE]` transfers
+//!   a deformation through a functional map (no pointwise correspondence in the solve).
 //!
 //! Errors are printed to stderr as `error: …` and the exit status is 1.
 //! Messages about progress go to stderr (silenced by `--quiet`); results go to stdout or files.
@@ -22,8 +24,9 @@ mod generate;
 mod geodesic;
 mod info;
 mod progress;
-mod shape_diff;
 mod render;
+mod shape_diff;
+mod transfer;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -57,6 +60,8 @@ enum Command {
     ShapeDiff(shape_diff::ShapeDiffArgs),
     /// Draw a mesh to PNG, coloured by position or by a per-vertex scalar field (.npy).
     Render(render::RenderArgs),
+    /// Transfer a deformation of a source shape to a target through a functional map.
+    Transfer(transfer::TransferArgs),
 }
 
 fn main() -> ExitCode {
@@ -76,6 +81,7 @@ fn main() -> ExitCode {
         Command::Generate(args) => generate::run(args, cli.quiet),
         Command::ShapeDiff(args) => shape_diff::run(args, cli.quiet),
         Command::Render(args) => render::run(args),
+        Command::Transfer(args) => transfer::run(args, cli.quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,26 +3,27 @@
 //! Subcommands:
 //! * `opsurf info MESH [--json]` prints the mesh report (counts, area, bounding box, components,
 //!   boundaries, genus, manifoldness, orientation, degenerate faces);
+//! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh;
+//! * `opsurf render MESH --out FILE.png [--field FILE.npy]` draws a PNG picture of a mesh;
 //! * `opsurf basis MESH -k K [--mass lumped|voronoi|galerkin] [--out FILE.npy] [--json]`
 //!   computes the Laplace–Beltrami basis and writes Φ and Λ as `.npy`;
 //! * `opsurf descriptors MESH --kind hks|wks [-k K] [-n N] --out FILE.npy` writes HKS or WKS;
 //! * `opsurf geodesic MESH --source I [--out FILE.npy] [--colored FILE.ply]` computes
 //!   geodesic distances by the heat method;
-//! * `opsurf flow SOURCE TARGET --fmap FILE [--init identity|symmetry|MAP.txt] --out DIR` flows a
-//!   continuous map along vector fields towards a functional map (vector-field flow);
-//! * `opsurf generate icosphere|torus|grid … --out FILE` writes an analytic mesh;
-//! * `opsurf render MESH --out FILE.png [--field FILE.npy]` draws a PNG picture of a mesh.
 //! * `opsurf match SOURCE TARGET --out DIR [--k K] [--gt …]` computes a dense correspondence
 //!   (functional maps: WKS fit, ZoomOut) and writes the map, the functional map, a report and
 //!   coloured meshes to DIR;
-//! * `opsurf eval MAP --source S --target T --gt GT` computes the geodesic error of a map.
+//! * `opsurf eval MAP --source S --target T --gt GT` computes the geodesic error of a map;
 //! * `opsurf learn --train PAIRS_FILE --out model.json` learns descriptor weights and a stable
-//!   subspace from pairs with ground truth (thesis ch. 5).
-//! * `opsurf render MESH --out FILE.png [--field FILE.npy]` draws a PNG picture of a mesh;
+//!   subspace from pairs with ground truth (thesis ch. 5);
+//! * `opsurf flow SOURCE TARGET --fmap FILE [--init identity|symmetry|MAP.txt] --out DIR` flows a
+//!   continuous map along vector fields towards a functional map (thesis ch. 6);
 //! * `opsurf shape-diff BASE SHAPE... --k K --out DIR` writes the shape difference operators of
-//!   every shape relative to the base and the PCA shape space of the collection.
+//!   every shape relative to the base and the PCA shape space of the collection;
 //! * `opsurf reconstruct BASE --operators DIR --out FILE` reconstructs a shape from the
-//!   truncated shape differences written by `opsurf shape-diff`, with a residual report.
+//!   truncated shape differences written by `opsurf shape-diff`, with a residual report;
+//! * `opsurf transfer SOURCE_REST SOURCE_POSE TARGET_REST --out pose.ply [--map FILE]` transfers
+//!   a deformation through a functional map (no pointwise correspondence in the solve).
 //!
 //! Errors are printed to stderr as `error: …` and the exit status is 1.
 //! Messages about progress go to stderr (silenced by `--quiet`); results go to stdout or files.
@@ -40,6 +41,7 @@ mod progress;
 mod render;
 mod shape_diff;
 mod reconstruct;
+mod transfer;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -85,6 +87,8 @@ enum Command {
     Learn(learn::LearnArgs),
     /// Reconstruct a shape from its truncated (intrinsic + offset) shape differences.
     Reconstruct(reconstruct::ReconstructArgs),
+    /// Transfer a deformation of a source shape to a target through a functional map.
+    Transfer(transfer::TransferArgs),
 }
 
 fn main() -> ExitCode {
@@ -109,6 +113,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => eval::run(args, cli.quiet),
         Command::Learn(args) => learn::run(args, cli.quiet),
         Command::Reconstruct(args) => reconstruct::run(args, cli.quiet),
+        Command::Transfer(args) => transfer::run(args, cli.quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

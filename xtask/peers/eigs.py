@@ -8,7 +8,8 @@ Prints a JSON list of {peer, variant, compare, size, median_ns, runs} on stdout.
 
 Single-problem mode (next to `cargo run --release -p opsurf-spectral --example eigs_timing`):
 `python xtask/peers/eigs.py --mesh MESH|torus:50k|torus:200k -k 100 [--out-evals FILE]` times one
-eigsh call (no warm-up) on that mesh and prints one JSON object.
+eigsh call (no warm-up) on that mesh and prints one JSON object (wall time, peak resident memory
+of the process before and after the solve, in MiB).
 """
 
 import argparse
@@ -77,14 +78,19 @@ def single(args):
         V, F = igl.read_triangle_mesh(args.mesh)
     W = (-igl.cotmatrix(V, F)).tocsc()
     A = igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_BARYCENTRIC).tocsc()
+    import resource
+
+    rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     t0 = time.perf_counter()
     evals, _ = sla.eigsh(W, k=args.k, M=A, sigma=-0.01)
     wall = time.perf_counter() - t0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     evals = np.sort(evals)
     if args.out_evals:
         np.savetxt(args.out_evals, evals, fmt="%.17e")
     print(json.dumps(dict(peer="scipy eigsh", source=args.mesh, n=len(V), k=args.k, wall_s=round(wall, 3),
-                          lambda_k=float(evals[-1]))))
+                          lambda_k=float(evals[-1]), peak_rss_before_mib=round(rss_before),
+                          peak_rss_mib=round(rss))))
 
 
 if __name__ == "__main__":

@@ -91,9 +91,10 @@ pub struct EigsOptions {
     /// Problems with `n ≤ dense_threshold` use the dense path (default 1500).
     pub dense_threshold: usize,
     /// Parallelism (default `Par::Seq`). With `Par::Rayon(t)`, the multi-RHS solves are split
-    /// across `t` column chunks and the basis GEMMs across `t` row chunks, each chunk solved
-    /// sequentially on the current rayon pool (coarse tasks that do not wait on each other);
-    /// the numeric factorisation uses faer's own parallelism.
+    /// across up to `t` column groups (never narrower than 8 columns, so a block of 8 stays one
+    /// group: splitting it would add work) and the basis GEMMs across `t` row chunks, each
+    /// chunk solved sequentially on the current rayon pool (coarse tasks that do not wait on
+    /// each other); the numeric factorisation uses faer's own parallelism.
     pub par: Par,
     /// Seed of the deterministic starting block (default 0x5eed).
     pub seed: u64,

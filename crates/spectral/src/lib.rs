@@ -35,7 +35,7 @@
 //! **Shift-invert.** For a shift `σ < 0`, `K = W − σA` is symmetric positive definite. It is
 //! factorised once by sparse Cholesky (`K = L Lᵀ` after an AMD ordering, faer's supernodal or
 //! simplicial LLᵀ). The factor is then copied to a compact column-compressed triangle and every
-//! block of right-hand sides is solved by this crate row-major, 8 right-hand sides per vector
+//! block of right-hand sides is solved by this crate row-major, up to 16 right-hand sides per vector
 //! operation on each factor entry (several times faster per right-hand side than solving the
 //! columns of a block separately); with several threads the groups of right-hand sides are
 //! solved concurrently. The operator `OP = K⁻¹ A` is self-adjoint in the A-inner product

@@ -1,6 +1,8 @@
 //! Integration tests of the eigensolver: analytic spectra, invariants at scale, determinism and
 //! error cases.
 
+#![allow(clippy::unwrap_used, clippy::needless_range_loop)] // tests: a panic is the failure report
+
 mod common;
 
 use common::{bumpy_torus, clusters, diag, sparse, subspace_sine};

@@ -1,6 +1,8 @@
 //! Agreement with stored peer outputs (scipy `eigsh` / ARPACK shift-invert, LAPACK dense) on the
 //! shared 5k reference meshes. Skipped with a message when the shared data is absent.
 
+#![allow(clippy::unwrap_used, clippy::needless_range_loop)] // tests: a panic is the failure report
+
 mod common;
 
 use common::{clusters, diag, sparse, subspace_sine};

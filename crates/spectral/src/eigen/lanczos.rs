@@ -356,17 +356,159 @@ where
 }
 
 /// `out = Σ_chunks V_cᵀ X_c` over consecutive row sub-chunks of [`TN_ROWS`] rows, in order.
+///
+/// A kernel of this crate rather than a general GEMM: V is wide (up to the basis size) and X
+/// narrow (one block), so the product is bound by reading V, which this kernel does exactly
+/// once, in place (no packing), with 4 × 2 dot products per pass over a chunk of rows held in
+/// the L1 cache. AVX2/FMA when detected at run time (pulp), plain arithmetic otherwise.
 fn gemm_tn_seq(mut out: MatMut<'_, f64>, V: MatRef<'_, f64>, X: MatRef<'_, f64>) {
-    let n = V.nrows();
-    let mut r0 = 0;
-    let mut accum = Accum::Replace;
-    if n == 0 {
-        out.fill(0.0);
+    out.fill(0.0);
+    #[cfg(target_arch = "x86_64")]
+    if let Some(simd) = pulp::x86::V3::try_new() {
+        pulp::Simd::vectorize(simd, TnOp(simd, out, V, X));
+        return;
     }
+    let (c, b) = (V.ncols(), X.ncols());
+    let mut r0 = 0;
+    while r0 < V.nrows() {
+        let rows = TN_ROWS.min(V.nrows() - r0);
+        for q in 0..b {
+            for j in 0..c {
+                out[(j, q)] += dot(&col(V, j)[r0..r0 + rows], &col(X, q)[r0..r0 + rows]);
+            }
+        }
+        r0 += rows;
+    }
+}
+
+/// The kernels run by `pulp::Simd::vectorize` with AVX2/FMA enabled: `with_simd` is
+/// `#[inline(always)]` and calls an `#[inline(always)]` kernel, so the kernel is compiled
+/// inside the function that carries the target features (a closure would not be inlined).
+#[cfg(target_arch = "x86_64")]
+struct TnOp<'a>(pulp::x86::V3, MatMut<'a, f64>, MatRef<'a, f64>, MatRef<'a, f64>);
+
+#[cfg(target_arch = "x86_64")]
+impl pulp::WithSimd for TnOp<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        tn_v3(self.0, self.1, self.2, self.3);
+    }
+}
+
+/// See [`TnOp`].
+#[cfg(target_arch = "x86_64")]
+struct SubOp<'a>(pulp::x86::V3, MatMut<'a, f64>, MatRef<'a, f64>, MatRef<'a, f64>);
+
+#[cfg(target_arch = "x86_64")]
+impl pulp::WithSimd for SubOp<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        sub_v3(self.0, self.1, self.2, self.3);
+    }
+}
+
+/// Four consecutive values as one vector.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn ld(s: &[f64], i: usize) -> pulp::f64x4 {
+    let a: &[f64; 4] = s[i..i + 4].try_into().expect("4 values");
+    pulp::f64x4(a[0], a[1], a[2], a[3])
+}
+
+/// The AVX2 body of [`gemm_tn_seq`] (`out` zeroed on entry).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn tn_v3(simd: pulp::x86::V3, mut out: MatMut<'_, f64>, V: MatRef<'_, f64>, X: MatRef<'_, f64>) {
+    let (n, c, b) = (V.nrows(), V.ncols(), X.ncols());
+    let mut r0 = 0;
     while r0 < n {
         let rows = TN_ROWS.min(n - r0);
-        matmul(out.rb_mut(), accum, V.subrows(r0, rows).transpose(), X.subrows(r0, rows), 1.0, Par::Seq);
-        accum = Accum::Add;
+        let split = rows - rows % 4;
+        for j0 in (0..c).step_by(4) {
+            let vc: [&[f64]; 4] = std::array::from_fn(|jj| &col(V, (j0 + jj).min(c - 1))[r0..r0 + rows]);
+            for q0 in (0..b).step_by(2) {
+                let xc: [&[f64]; 2] = std::array::from_fn(|qq| &col(X, (q0 + qq).min(b - 1))[r0..r0 + rows]);
+                let mut acc = [simd.splat_f64x4(0.0); 8];
+                let mut i = 0;
+                while i < split {
+                    let x0 = ld(xc[0], i);
+                    let x1 = ld(xc[1], i);
+                    for jj in 0..4 {
+                        let v = ld(vc[jj], i);
+                        acc[2 * jj] = simd.mul_add_f64x4(v, x0, acc[2 * jj]);
+                        acc[2 * jj + 1] = simd.mul_add_f64x4(v, x1, acc[2 * jj + 1]);
+                    }
+                    i += 4;
+                }
+                for jj in 0..(c - j0).min(4) {
+                    for qq in 0..(b - q0).min(2) {
+                        let a = acc[2 * jj + qq];
+                        let mut t = (a.0 + a.1) + (a.2 + a.3);
+                        for r in split..rows {
+                            t = vc[jj][r].mul_add(xc[qq][r], t);
+                        }
+                        out[(j0 + jj, q0 + qq)] += t;
+                    }
+                }
+            }
+        }
+        r0 += rows;
+    }
+}
+
+/// `W −= V H` on one row chunk (V n × c, H c × b, W n × b), reading V once: 8 rows × 4
+/// columns of W stay in registers while the c columns of V stream past (AVX2/FMA when
+/// detected at run time, faer's GEMM otherwise).
+fn sub_seq(W: MatMut<'_, f64>, V: MatRef<'_, f64>, H: MatRef<'_, f64>) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(simd) = pulp::x86::V3::try_new() {
+        pulp::Simd::vectorize(simd, SubOp(simd, W, V, H));
+        return;
+    }
+    let mut W = W;
+    matmul(W.rb_mut(), Accum::Add, V, H, -1.0, Par::Seq);
+}
+
+/// The AVX2 body of [`sub_seq`]: by chunks of [`TN_ROWS`] rows (the chunk of W stays in L1),
+/// four columns of V at a time streamed contiguously, each W entry updated by four fused
+/// multiply–adds per load and store.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn sub_v3(simd: pulp::x86::V3, mut W: MatMut<'_, f64>, V: MatRef<'_, f64>, H: MatRef<'_, f64>) {
+    let (n, c, b) = (V.nrows(), V.ncols(), H.ncols());
+    let mut r0 = 0;
+    while r0 < n {
+        let rows = TN_ROWS.min(n - r0);
+        let split = rows - rows % 4;
+        for j0 in (0..c).step_by(4) {
+            let jw = (c - j0).min(4);
+            let vc: [&[f64]; 4] = std::array::from_fn(|jj| &col(V, (j0 + jj).min(c - 1))[r0..r0 + rows]);
+            for q in 0..b {
+                let hs: [f64; 4] = std::array::from_fn(|jj| if jj < jw { -H[(j0 + jj, q)] } else { 0.0 });
+                let h: [pulp::f64x4; 4] = std::array::from_fn(|jj| simd.splat_f64x4(hs[jj]));
+                let w = &mut col_mut(W.rb_mut(), q)[r0..r0 + rows];
+                let mut i = 0;
+                while i < split {
+                    let mut acc = ld(w, i);
+                    for jj in 0..4 {
+                        acc = simd.mul_add_f64x4(ld(vc[jj], i), h[jj], acc);
+                    }
+                    w[i..i + 4].copy_from_slice(&[acc.0, acc.1, acc.2, acc.3]);
+                    i += 4;
+                }
+                for r in split..rows {
+                    let mut t = w[r];
+                    for jj in 0..4 {
+                        t = vc[jj][r].mul_add(hs[jj], t);
+                    }
+                    w[r] = t;
+                }
+            }
+        }
         r0 += rows;
     }
 }
@@ -399,9 +541,9 @@ pub(crate) fn gemm_tn(mut out: MatMut<'_, f64>, V: MatRef<'_, f64>, X: MatRef<'_
 /// `W −= V H`, by row chunks.
 fn gemm_sub(W: MatMut<'_, f64>, V: MatRef<'_, f64>, H: MatRef<'_, f64>, threads: usize) {
     let c = V.ncols();
-    for_row_chunks(W, threads, |r0, mut w| {
+    for_row_chunks(W, threads, |r0, w| {
         let rows = w.nrows();
-        matmul(w.rb_mut(), Accum::Add, V.submatrix(r0, 0, rows, c), H, -1.0, Par::Seq);
+        sub_seq(w, V.submatrix(r0, 0, rows, c), H);
     });
 }
 
@@ -605,4 +747,44 @@ fn split_two(M: MatMut<'_, f64>, i: usize, c: usize) -> (&[f64], MatMut<'_, f64>
     let (left, right) = M.split_at_col_mut(c);
     let qi = left.into_const().col(i).try_as_col_major().expect("contiguous column").as_slice();
     (qi, right.subcols_mut(0, 1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic pseudo-random matrix.
+    fn filled(n: usize, c: usize, seed: u64) -> Mat<f64> {
+        let mut rng = SplitMix64::new(seed);
+        let mut M = Mat::<f64>::zeros(n, c);
+        for j in 0..c {
+            rng.fill(col_mut(M.as_mut(), j));
+        }
+        M
+    }
+
+    #[test]
+    fn skinny_kernels_match_faer_gemm_on_every_remainder() {
+        // Row counts around the chunk size and the vector widths, odd column counts.
+        for &(n, c, b) in &[(1, 1, 1), (7, 3, 5), (257, 9, 8), (1030, 13, 3), (5000, 21, 16)] {
+            let V = filled(n, c, 1);
+            let X = filled(n, b, 2);
+            let H = filled(c, b, 3);
+            for threads in [1, 2] {
+                let mut out = Mat::<f64>::zeros(c, b);
+                gemm_tn(out.as_mut(), V.as_ref(), X.as_ref(), threads);
+                let mut reference = Mat::<f64>::zeros(c, b);
+                matmul(reference.as_mut(), Accum::Replace, V.transpose(), X.as_ref(), 1.0, Par::Seq);
+                let err = (&out - &reference).norm_max() / reference.norm_max().max(1e-300);
+                assert!(err < 1e-13, "tn n={n} c={c} b={b} t={threads}: {err:e}");
+
+                let mut W = X.clone();
+                gemm_sub(W.as_mut(), V.as_ref(), H.as_ref(), threads);
+                let mut reference = X.clone();
+                matmul(reference.as_mut(), Accum::Add, V.as_ref(), H.as_ref(), -1.0, Par::Seq);
+                let err = (&W - &reference).norm_max() / reference.norm_max().max(1e-300);
+                assert!(err < 1e-13, "sub n={n} c={c} b={b} t={threads}: {err:e}");
+            }
+        }
+    }
 }

@@ -6,17 +6,20 @@
 //! row indices, the explicit zeros of supernodal diagonal blocks dropped) and faer's copy is
 //! freed.
 //!
-//! Solves `K X = B` are done by this module on groups of [`GROUP`] right-hand sides stored
-//! row-major (the `GROUP` values of one unknown contiguous): each entry `l_ij` of the factor
-//! is read once per group and applied to a whole row of `GROUP` values by one vector
+//! Solves `K X = B` are done by this module on groups of up to [`GROUP`] right-hand sides
+//! stored row-major (the values of one unknown contiguous): each entry `l_ij` of the factor
+//! is read once per group and applied to a whole row of the group by vector
 //! operation, instead of once per right-hand side. Measured on a 52k-vertex mesh this is
 //! several times faster per right-hand side than faer's column-major simplicial and supernodal
 //! solves on blocks of 8–32 columns. The arithmetic is exactly the forward and backward
 //! substitution, in a fixed order: results do not depend on threads.
 //!
 //! With `Par::Rayon(t)`, `t > 1`, the groups are solved concurrently (one sequential task per
-//! group: independent tasks that never wait on each other); a block of fewer than two full
-//! groups is split into groups of [`HALF`] columns so that two threads still have work.
+//! group: independent tasks that never wait on each other). A block is never split into
+//! groups narrower than [`MIN_PARALLEL_GROUP`] for the sake of threads: narrower groups read
+//! the factor more often in total, which made two threads slower than one on a busy machine.
+//! On x86-64 with AVX2 and FMA (detected at run time through `pulp`) the substitutions use
+//! fused multiply–adds on 256-bit vectors (measured 1.3× faster than the plain loops).
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::SupernodalThreshold;
@@ -29,10 +32,13 @@ use faer::{MatMut, Par, Side};
 use super::MassOp;
 use crate::{Error, Result};
 
-/// Right-hand sides per group of the row-major solve.
-pub(crate) const GROUP: usize = 8;
-/// Narrower groups used to give every thread work on small blocks.
-const HALF: usize = 4;
+/// Right-hand sides per group of the row-major solve (at most).
+pub(crate) const GROUP: usize = 16;
+/// With several threads, a block is split into groups of at least this many columns so that
+/// every thread has work; narrower groups would read the factor more often in total (on the
+/// 50k torus with b = 8, two groups of 4 on two threads took 1.6× the time of one group of 8
+/// on one thread under load), so a block of 8 stays one group.
+const MIN_PARALLEL_GROUP: usize = 8;
 
 /// A factorised `K = W − σA` ready for repeated block solves.
 pub(crate) struct ShiftInvert {
@@ -158,38 +164,43 @@ impl ShiftInvert {
     }
 
     /// Solves `K X = B` in place (`rhs` holds B on entry, X on exit).
+    ///
+    /// The columns are split into groups of at most [`GROUP`] right-hand sides (see
+    /// [`group_widths`]); with several threads the groups are solved concurrently, one
+    /// sequential task per group.
     pub(crate) fn solve_in_place(&mut self, rhs: MatMut<'_, f64>) {
         let r = rhs.ncols();
         if r == 0 {
             return;
         }
-        let width = if self.threads > 1 && r < 2 * GROUP { HALF } else { GROUP };
-        let groups = r.div_ceil(width);
+        let widths = group_widths(r, self.threads);
         let n = self.perm.len();
-        if self.work.len() < groups {
-            self.work.resize_with(groups, Vec::new);
+        if self.work.len() < widths.len() {
+            self.work.resize_with(widths.len(), Vec::new);
         }
-        for w in &mut self.work[..groups] {
-            w.resize(n * width, 0.0);
-        }
-        // Column ranges of the groups.
-        let mut parts = Vec::with_capacity(groups);
+        let mut parts = Vec::with_capacity(widths.len());
         let mut rest = rhs;
-        while rest.ncols() > 0 {
-            let w = width.min(rest.ncols());
+        for &w in &widths {
             let (head, tail) = rest.split_at_col_mut(w);
             parts.push(head);
             rest = tail;
         }
-        let (perm, cp, ri, v) = (&self.perm[..], &self.col_ptr[..], &self.row_idx[..], &self.val[..]);
+        let factor =
+            Factor { perm: &self.perm, col_ptr: &self.col_ptr, row_idx: &self.row_idx, val: &self.val };
         let run = |part: MatMut<'_, f64>, buf: &mut Vec<f64>| {
-            if width == GROUP {
-                solve_group::<GROUP>(part, buf, perm, cp, ri, v);
+            let c = part.ncols();
+            if c > GROUP / 2 {
+                buf.resize(n * GROUP, 0.0);
+                solve_group::<GROUP>(part, buf, factor);
+            } else if c > GROUP / 4 {
+                buf.resize(n * (GROUP / 2), 0.0);
+                solve_group::<{ GROUP / 2 }>(part, buf, factor);
             } else {
-                solve_group::<HALF>(part, buf, perm, cp, ri, v);
+                buf.resize(n * (GROUP / 4), 0.0);
+                solve_group::<{ GROUP / 4 }>(part, buf, factor);
             }
         };
-        if self.threads <= 1 || groups == 1 {
+        if self.threads <= 1 || parts.len() == 1 {
             for (part, buf) in parts.into_iter().zip(self.work.iter_mut()) {
                 run(part, buf);
             }
@@ -204,26 +215,86 @@ impl ShiftInvert {
     }
 }
 
+/// Column widths of the groups a block of `r` right-hand sides is solved in.
+///
+/// One thread: groups of [`GROUP`] columns (the last one narrower). Several threads: at least
+/// as many groups as threads when that keeps groups at [`MIN_PARALLEL_GROUP`] columns or more,
+/// with widths as even as possible (so that no thread waits long on another).
+pub(crate) fn group_widths(r: usize, threads: usize) -> Vec<usize> {
+    let mut groups = r.div_ceil(GROUP);
+    if threads > 1 {
+        let most = (r / MIN_PARALLEL_GROUP).max(1);
+        groups = groups.max(threads.min(most));
+        // A multiple of the thread count when possible, for balance.
+        let balanced = groups.div_ceil(threads) * threads;
+        if r.div_ceil(balanced) >= MIN_PARALLEL_GROUP && balanced <= most {
+            groups = balanced;
+        }
+    }
+    let (base, extra) = (r / groups, r % groups);
+    (0..groups).map(|g| base + usize::from(g < extra)).collect()
+}
+
+/// The compact factor, borrowed by the solve kernels.
+#[derive(Clone, Copy)]
+struct Factor<'a> {
+    perm: &'a [u32],
+    col_ptr: &'a [usize],
+    row_idx: &'a [u32],
+    val: &'a [f64],
+}
+
 /// Solves `L Lᵀ Y = P B` for one group of at most `G` columns (`B` = `part`), row-major in
 /// `buf` (zero-padded to `G` columns), and writes `X = Pᵀ Y` back into `part`.
-fn solve_group<const G: usize>(
-    mut part: MatMut<'_, f64>,
-    buf: &mut [f64],
-    perm: &[u32],
-    col_ptr: &[usize],
-    row_idx: &[u32],
-    val: &[f64],
-) {
-    let n = perm.len();
+///
+/// On x86-64 with AVX2 and FMA (detected at run time) the substitutions run with fused
+/// multiply–adds on 256-bit vectors; elsewhere with separate multiplies and adds. Either way
+/// the operations and their order are fixed, so results depend only on the machine.
+fn solve_group<const G: usize>(mut part: MatMut<'_, f64>, buf: &mut [f64], f: Factor<'_>) {
+    let n = f.perm.len();
     let c = part.ncols();
     let buf = &mut buf[..n * G];
     for (i, row) in buf.chunks_exact_mut(G).enumerate() {
-        let p = perm[i] as usize;
+        let p = f.perm[i] as usize;
         for (l, x) in row.iter_mut().enumerate() {
             *x = if l < c { part[(p, l)] } else { 0.0 };
         }
     }
-    // Forward: L y = b, column by column.
+    #[cfg(target_arch = "x86_64")]
+    if let Some(simd) = pulp::x86::V3::try_new() {
+        pulp::Simd::vectorize(simd, SubstOp::<G>(simd, buf, f));
+    } else {
+        substitute::<G>(buf, f);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    substitute::<G>(buf, f);
+    for (i, row) in buf.chunks_exact(G).enumerate() {
+        let p = f.perm[i] as usize;
+        for (l, &x) in row.iter().enumerate().take(c) {
+            part[(p, l)] = x;
+        }
+    }
+}
+
+/// [`substitute_v3`] run with AVX2/FMA enabled (see `lanczos::TnOp`).
+#[cfg(target_arch = "x86_64")]
+struct SubstOp<'a, const G: usize>(pulp::x86::V3, &'a mut [f64], Factor<'a>);
+
+#[cfg(target_arch = "x86_64")]
+impl<const G: usize> pulp::WithSimd for SubstOp<'_, G> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        substitute_v3::<G>(self.0, self.1, self.2);
+    }
+}
+
+/// Forward (`L y = b`, column by column) then backward (`Lᵀ x = y`, in reverse) substitution
+/// on the row-major buffer, plain arithmetic.
+fn substitute<const G: usize>(buf: &mut [f64], f: Factor<'_>) {
+    let n = f.perm.len();
+    let (col_ptr, row_idx, val) = (f.col_ptr, f.row_idx, f.val);
     for j in 0..n {
         let (s, e) = (col_ptr[j], col_ptr[j + 1]);
         let d = 1.0 / val[s];
@@ -241,7 +312,6 @@ fn solve_group<const G: usize>(
             }
         }
     }
-    // Backward: Lᵀ x = y, column by column in reverse.
     for j in (0..n).rev() {
         let (s, e) = (col_ptr[j], col_ptr[j + 1]);
         let mut acc = *row::<G>(buf, j);
@@ -257,10 +327,47 @@ fn solve_group<const G: usize>(
         }
         *row::<G>(buf, j) = acc;
     }
-    for (i, row) in buf.chunks_exact(G).enumerate() {
-        let p = perm[i] as usize;
-        for (l, &x) in row.iter().enumerate().take(c) {
-            part[(p, l)] = x;
+}
+
+/// [`substitute`] on 256-bit vectors with fused multiply–adds (G a multiple of 4).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn substitute_v3<const G: usize>(simd: pulp::x86::V3, buf: &mut [f64], f: Factor<'_>) {
+    use pulp::f64x4;
+    let n = f.perm.len();
+    let (col_ptr, row_idx, val) = (f.col_ptr, f.row_idx, f.val);
+    let buf: &mut [f64x4] = pulp::bytemuck::cast_slice_mut(buf);
+    let w = G / 4;
+    for j in 0..n {
+        let (s, e) = (col_ptr[j], col_ptr[j + 1]);
+        let d = simd.splat_f64x4(1.0 / val[s]);
+        let mut xj = [simd.splat_f64x4(0.0); 4];
+        for (q, x) in xj.iter_mut().enumerate().take(w) {
+            *x = simd.mul_f64x4(buf[j * w + q], d);
+            buf[j * w + q] = *x;
+        }
+        for (&i, &l) in row_idx[s + 1..e].iter().zip(&val[s + 1..e]) {
+            let ml = simd.splat_f64x4(-l);
+            let ri = &mut buf[i as usize * w..i as usize * w + w];
+            for q in 0..w {
+                ri[q] = simd.mul_add_f64x4(ml, xj[q], ri[q]);
+            }
+        }
+    }
+    for j in (0..n).rev() {
+        let (s, e) = (col_ptr[j], col_ptr[j + 1]);
+        let mut acc = [simd.splat_f64x4(0.0); 4];
+        acc[..w].copy_from_slice(&buf[j * w..j * w + w]);
+        for (&i, &l) in row_idx[s + 1..e].iter().zip(&val[s + 1..e]) {
+            let ml = simd.splat_f64x4(-l);
+            let ri = &buf[i as usize * w..i as usize * w + w];
+            for q in 0..w {
+                acc[q] = simd.mul_add_f64x4(ml, ri[q], acc[q]);
+            }
+        }
+        let d = simd.splat_f64x4(1.0 / val[s]);
+        for q in 0..w {
+            buf[j * w + q] = simd.mul_f64x4(acc[q], d);
         }
     }
 }
@@ -344,6 +451,25 @@ mod tests {
             }
         }
         r / b
+    }
+
+    #[test]
+    fn groups_cover_the_block_and_never_split_below_the_minimum() {
+        for r in 1..=40 {
+            for threads in [1, 2, 3] {
+                let w = group_widths(r, threads);
+                assert_eq!(w.iter().sum::<usize>(), r, "r={r} t={threads}");
+                assert!(w.iter().all(|&x| (1..=GROUP).contains(&x)), "r={r} t={threads}: {w:?}");
+                if threads == 1 {
+                    assert_eq!(w.len(), r.div_ceil(GROUP), "r={r}");
+                } else if r >= threads * MIN_PARALLEL_GROUP {
+                    assert!(w.len() >= threads, "r={r} t={threads}: {w:?}");
+                    assert!(w.iter().all(|&x| x >= MIN_PARALLEL_GROUP), "r={r} t={threads}: {w:?}");
+                }
+            }
+        }
+        assert_eq!(group_widths(8, 2), vec![8]);
+        assert_eq!(group_widths(16, 2), vec![8, 8]);
     }
 
     #[test]

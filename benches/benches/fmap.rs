@@ -1,22 +1,30 @@
-//! The functional-map pipeline ([`opsurf_fmap::match_shapes`], default settings: k = 100 bases,
-//! WKS 100, fit 50 × 50, ZoomOut 50 → 100 step 5) and its stages on real pairs:
+//! The functional-map pipeline ([`opsurf_fmap::match_shapes`], default settings, those of
+//! `opsurf match`: k = 100 bases, WKS 100, fit 50 × 50 with descriptor commutativity and the
+//! orientation term, fast ZoomOut 50 → 100 step 5 on 500 samples) and its stages on real pairs:
 //!
 //! | size | pair |
 //! |---|---|
 //! | `5k` | TOSCA remeshed `cat0` → `cat1` (about 5,000 vertices each) |
 //! | `50k` | TOSCA hires `michael11` → `michael12` (52,565 vertices) |
 //!
-//! Benchmarks: `fmap_pipeline/<size>` (everything, bases included), `fmap_fit/<size>` (the
-//! estimation from given bases and descriptors), `fmap_zoomout/<size>` (ZoomOut 50 → 100 from the
-//! fitted map, its final point map included). In quick mode (`OPSURF_BENCH_QUICK`) only the 5k
-//! fit and ZoomOut run. The meshes come from `../shared/data`; without it nothing runs.
+//! Benchmarks: `fmap_pipeline/<size>` (everything, bases included, as `opsurf match` without
+//! the reverse map), `fmap_preprocess/<size>` (both bases and WKS), `fmap_fit/<size>` (the
+//! estimation from given bases and descriptors, operators included),
+//! `fmap_initial_point_map/<size>` (the point map of the fitted map), `fmap_zoomout/<size>`
+//! (fast ZoomOut 50 → 100 from the fitted map, sampling and final dense point map included).
+//! In quick mode (`OPSURF_BENCH_QUICK`) only the 5k stages run. The meshes come from
+//! `../shared/data`; without it nothing runs.
 //!
 //! `cargo xtask bench --peers` runs pyFM 1.3.1 on the same pairs with the same settings
-//! (`xtask/peers/fmap.py`) and reports `fmap_<stage>` ratios.
+//! (`xtask/peers/fmap.py`: `w_dcomm = 1`, `w_orient = 1`, dense ZoomOut 50 → 100 step 5) and
+//! reports `fmap_<stage>` ratios.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use opsurf_fem_operators::{MassKind, mass};
-use opsurf_fmap::{NoProgress, PipelineConfig, ShapeBasis, fit, match_shapes, zoomout};
+use opsurf_fmap::{
+    FpsMetric, NoProgress, P2pMethod, PipelineConfig, ShapeBasis, farthest_point_sampling, fit_with_meshes,
+    fmap_to_p2p, match_shapes, zoomout_sampled,
+};
 use opsurf_spectral::descriptors::{WksSampling, wks_auto};
 use opsurf_spectral::{EigsOptions, laplacian_basis};
 use opsurf_test_support::shared_dir;
@@ -36,7 +44,9 @@ fn fmap(c: &mut Criterion) {
     let wanted = std::env::var("OPSURF_BENCH_SIZES").ok();
     let config = PipelineConfig::default();
     for (size, source, target) in PAIRS {
-        if (quick && size != "5k") || wanted.as_deref().is_some_and(|w| !w.split(',').any(|s| s.trim() == size)) {
+        if (quick && size != "5k")
+            || wanted.as_deref().is_some_and(|w| !w.split(',').any(|s| s.trim() == size))
+        {
             continue;
         }
         let (Ok(mesh_source), Ok(mesh_target)) =
@@ -47,29 +57,71 @@ fn fmap(c: &mut Criterion) {
         };
         // Shape 1 = TARGET, shape 2 = SOURCE, as `opsurf match`.
         let eigs = EigsOptions::default();
-        let (b1, _) = laplacian_basis(&mesh_target, config.k_basis, MassKind::Lumped, &eigs).expect("basis 1");
-        let (b2, _) = laplacian_basis(&mesh_source, config.k_basis, MassKind::Lumped, &eigs).expect("basis 2");
+        let (b1, _) =
+            laplacian_basis(&mesh_target, config.k_basis, MassKind::Lumped, &eigs).expect("basis 1");
+        let (b2, _) =
+            laplacian_basis(&mesh_source, config.k_basis, MassKind::Lumped, &eigs).expect("basis 2");
         let (A1, A2) = (mass(&mesh_target, MassKind::Lumped), mass(&mesh_source, MassKind::Lumped));
         let s1 = ShapeBasis::from_basis(&b1, A1.as_ref()).expect("shape basis 1");
         let s2 = ShapeBasis::from_basis(&b2, A2.as_ref()).expect("shape basis 2");
         let F1 = wks_auto(&b1.Lambda, b1.Phi(), 100, WksSampling::PyFm).expect("wks 1");
         let F2 = wks_auto(&b2.Lambda, b2.Phi(), 100, WksSampling::PyFm).expect("wks 2");
-        let (C_fit, _) = fit(&s1, &s2, F1.as_ref(), F2.as_ref(), &config.fit).expect("fit");
+        let fit = || {
+            fit_with_meshes(&s1, &s2, &mesh_target, &mesh_source, F1.as_ref(), F2.as_ref(), &config.fit)
+                .expect("fit")
+        };
+        let (C_fit, _) = fit();
         let zo = config.zoomout.expect("default ZoomOut");
+        let n_samples = config.zoomout_samples.expect("default fast ZoomOut");
+        let fast_zoomout = || {
+            let s_1 =
+                farthest_point_sampling(&mesh_target, n_samples, FpsMetric::Euclidean, 0).expect("fps 1");
+            let s_2 =
+                farthest_point_sampling(&mesh_source, n_samples, FpsMetric::Euclidean, 0).expect("fps 2");
+            zoomout_sampled(&C_fit, &s1, &s2, &s_1, &s_2, &zo).expect("zoomout")
+        };
         // Checksum outside the timed loops: ZoomOut reaches 100 × 100 and maps every vertex.
-        let (C, T, _) = zoomout(&C_fit, &s1, &s2, &zo).expect("zoomout");
+        let (C, T, _) = fast_zoomout();
         assert_eq!((C.k1(), C.k2(), T.n2()), (100, 100, mesh_source.n_vertices()));
 
+        let mut group = c.benchmark_group("fmap_preprocess");
+        group.sample_size(10);
+        group.bench_function(BenchmarkId::from_parameter(size), |b| {
+            b.iter(|| {
+                let (r1, r2) = rayon::join(
+                    || {
+                        laplacian_basis(&mesh_target, config.k_basis, MassKind::Lumped, &eigs)
+                            .expect("basis 1")
+                    },
+                    || {
+                        laplacian_basis(&mesh_source, config.k_basis, MassKind::Lumped, &eigs)
+                            .expect("basis 2")
+                    },
+                );
+                let (F1, F2) = rayon::join(
+                    || wks_auto(&r1.0.Lambda, r1.0.Phi(), 100, WksSampling::PyFm).expect("wks 1"),
+                    || wks_auto(&r2.0.Lambda, r2.0.Phi(), 100, WksSampling::PyFm).expect("wks 2"),
+                );
+                black_box((F1.nrows(), F2.nrows()))
+            });
+        });
+        group.finish();
         let mut group = c.benchmark_group("fmap_fit");
         group.sample_size(10);
         group.bench_function(BenchmarkId::from_parameter(size), |b| {
-            b.iter(|| black_box(fit(&s1, &s2, F1.as_ref(), F2.as_ref(), &config.fit).expect("fit").1.descriptor_energy));
+            b.iter(|| black_box(fit().1.descriptor_energy));
+        });
+        group.finish();
+        let mut group = c.benchmark_group("fmap_initial_point_map");
+        group.sample_size(10);
+        group.bench_function(BenchmarkId::from_parameter(size), |b| {
+            b.iter(|| black_box(fmap_to_p2p(&C_fit, &s1, &s2, P2pMethod::Standard).expect("p2p").n2()));
         });
         group.finish();
         let mut group = c.benchmark_group("fmap_zoomout");
         group.sample_size(10);
         group.bench_function(BenchmarkId::from_parameter(size), |b| {
-            b.iter(|| black_box(zoomout(&C_fit, &s1, &s2, &zo).expect("zoomout").2.final_energy));
+            b.iter(|| black_box(fast_zoomout().2.final_energy));
         });
         group.finish();
         if !quick {
@@ -77,7 +129,8 @@ fn fmap(c: &mut Criterion) {
             group.sample_size(10);
             group.bench_function(BenchmarkId::from_parameter(size), |b| {
                 b.iter(|| {
-                    let r = match_shapes(&mesh_target, &mesh_source, &config, &mut NoProgress).expect("pipeline");
+                    let r =
+                        match_shapes(&mesh_target, &mesh_source, &config, &mut NoProgress).expect("pipeline");
                     black_box(r.info.timings.total)
                 });
             });

@@ -7,9 +7,7 @@
 //! * `opsurf match` writes every promised file, with the documented directions.
 
 use faer::Mat;
-use opsurf_fmap::{
-    FitConfig, MatchResult, NoProgress, PipelineConfig, Stage, ZoomOutConfig, match_shapes,
-};
+use opsurf_fmap::{FitConfig, MatchResult, NoProgress, PipelineConfig, Stage, ZoomOutConfig, match_shapes};
 use opsurf_mesh_io::TriMesh;
 use opsurf_mesh_io::generate::perturbed_icosphere;
 use std::path::PathBuf;
@@ -23,6 +21,8 @@ fn config() -> PipelineConfig {
         n_descriptors: 50,
         fit: FitConfig { k1: 20, k2: 20, ..FitConfig::default() },
         zoomout: Some(ZoomOutConfig { k_max: 30, step: 5, ..ZoomOutConfig::default() }),
+        // Dense ZoomOut: its C is exactly diag(±1) for a permuted copy (the sampled fit is not).
+        zoomout_samples: None,
         reverse_map: true,
         ..PipelineConfig::default()
     }
@@ -91,7 +91,14 @@ fn run(mesh1: &TriMesh, mesh2: &TriMesh) -> MatchResult {
         .collect();
     assert_eq!(
         started,
-        [Stage::Bases, Stage::Descriptors, Stage::Fit, Stage::InitialPointMap, Stage::ZoomOut, Stage::ReversePointMap]
+        [
+            Stage::Bases,
+            Stage::Descriptors,
+            Stage::Fit,
+            Stage::InitialPointMap,
+            Stage::ZoomOut,
+            Stage::ReversePointMap
+        ]
     );
     result
 }
@@ -215,7 +222,8 @@ fn opsurf_match_writes_every_promised_file() {
         a.extend(extra.iter().map(|s| (*s).to_owned()));
         a
     };
-    let run = Command::new(&bin).args(args(&["--gt", gt.to_str().expect("utf-8"), "--samples", "50"])).output();
+    let run =
+        Command::new(&bin).args(args(&["--gt", gt.to_str().expect("utf-8"), "--samples", "50"])).output();
     let run = run.expect("opsurf runs");
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     for file in [
@@ -250,7 +258,10 @@ fn opsurf_match_writes_every_promised_file() {
     let mean = report.pointer("/errors/final_map/mean").and_then(|v| v.as_f64()).expect("errors in report");
     assert_eq!(mean, 0.0, "the exact permutation has zero error");
     for key in ["bases", "descriptors", "fit", "zoomout", "pipeline_total"] {
-        assert!(report.pointer(&format!("/timings_seconds/{key}")).and_then(|v| v.as_f64()).is_some(), "{key}");
+        assert!(
+            report.pointer(&format!("/timings_seconds/{key}")).and_then(|v| v.as_f64()).is_some(),
+            "{key}"
+        );
     }
     let target_colored = opsurf_mesh_io::read(out.join("target_colored.ply")).expect("readable ply");
     assert_eq!(target_colored.n_vertices(), mesh.n_vertices());

@@ -6,24 +6,28 @@ Settings matched to opsurf's `match_shapes` defaults (crates/fmap/src/pipeline.r
 * mesh1 = TARGET, mesh2 = SOURCE, so pyFM's p2p_21 is the SOURCE -> TARGET vertex map
   (opsurf's map.txt = T_21 with the same roles);
 * preprocess: k_process = 100 eigenpairs (lumped mass, sigma = -0.01), WKS with n_descr = 100
-  energies from k_descr = 100 eigenpairs, subsample_step = 1, A-normalised columns;
-* fit: K = (50, 50), w_descr = 0.1, w_lap = 1e-3, w_dcomm = 0, w_orient = 0, the squared-difference
+  energies from k_descr = 100 eigenpairs, subsample_step = 5 (20 descriptors), A-normalised columns;
+* fit: K = (50, 50), w_descr = 0.1, w_lap = 1e-3, w_dcomm = 1, the squared-difference
   Laplacian mask (use_resolvent_laplacian = False) with the legacy weighting
   (normalize_weights = False: the mask divided by its sum), which is opsurf's energy up to a
-  common factor; pyFM minimises it with L-BFGS-B, opsurf exactly;
+  common factor; pyFM minimises it with L-BFGS-B, opsurf exactly. Two variants: `off`
+  (w_orient = 0) and `on` (w_orient = 1, relative, orientation-preserving: opsurf's
+  `opsurf match` default);
 * init p2p: FM_to_p2p (standard, kd-tree); ICP: icp_refine(nit = 10); ZoomOut:
   zoomout_refine(FM_init, nit = 10, step = 5): 50 -> 100, then the p2p map at 100.
 
 Pairs (from --shared): TOSCA remeshed cat and centaur pairs of test_pairs.txt (the first
---pairs-per-family of each, default 5), TOSCA hires cat0 -> cat1 and michael11 -> michael12
-(skipped with --no-hires), and the 8 gorilla/human non-isometric pairs.
+--pairs-per-family of each, default 2), TOSCA hires cat0 -> cat1 and michael11 -> michael12
+(skipped with --no-hires), and the first --gorilla-pairs (default 2) gorilla/human non-isometric pairs.
 
-Writes `<workdir>/fmap/pyfm.json` (per pair: stage timings in seconds and the paths of the
-point maps, one .npy of int64 per stage: init, icp, zoomout) and prints a JSON list of
+Writes `<workdir>/fmap/pyfm.json` (per pair and variant: stage timings in seconds and the
+paths of the point maps, one .npy of int64 per stage: init, icp, zoomout) and prints a JSON list of
 {peer, variant, compare, size, median_ns, runs} on stdout for the opsurf benchmarks
 `fmap_<stage>/<size>` (5k: remeshed cat0 -> cat1; 50k: hires michael11 -> michael12).
 The geodesic errors of these maps are computed by opsurf's own evaluator (the same one for
-both libraries): `cargo xtask verify` (group fmap) reads pyfm.json when it exists.
+both libraries): `cargo xtask fmap-record-pyfm` evaluates them and writes the small committed
+file `xtask/peers/fmap_pyfm_results.json`, which `cargo xtask verify` (group fmap) compares
+opsurf's errors with.
 """
 
 import argparse
@@ -43,6 +47,9 @@ from assembly import log  # noqa: E402
 
 K_PROCESS = 100
 K_FIT = 50
+# Every 5th WKS column (pyFM's subsample_step): 20 descriptors in every term. With all 100 the
+# commutativity and orientation operators make pyFM's L-BFGS fit take minutes at 5k vertices.
+DESCR_STEP = 5
 N_DESCR = 100
 ZO_NIT, ZO_STEP = 10, 5
 
@@ -76,36 +83,44 @@ def families(shared, per_family, hires, gorilla_pairs=8):
     return out
 
 
-def run_pair(TriMesh, FunctionalMapping, path_s, path_t):
-    """The pipeline on one pair; returns (timings, maps)."""
-    t = {}
+VARIANTS = {"off": 0.0, "on": 1.0}  # w_orient
+
+
+def run_pair(TriMesh, FunctionalMapping, path_s, path_t, variants):
+    """The pipeline on one pair, one preprocessing shared by the variants; returns
+    {variant: (timings, maps)} (each variant's timings include the shared preprocessing)."""
     t0 = time.perf_counter()
     mesh_s = TriMesh.load(path_s)
     mesh_t = TriMesh.load(path_t)
-    t["load"] = time.perf_counter() - t0
+    t_load = time.perf_counter() - t0
     model = FunctionalMapping(mesh_t, mesh_s)  # mesh1 = TARGET, mesh2 = SOURCE
     t0 = time.perf_counter()
-    model.preprocess(n_descr=N_DESCR, descr_type="WKS", k_process=K_PROCESS, k_descr=K_PROCESS, subsample_step=1)
-    t["preprocess"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    model.fit(K=(K_FIT, K_FIT), w_descr=1e-1, w_lap=1e-3, w_dcomm=0, w_orient=0,
-              use_resolvent_laplacian=False, normalize_weights=False)
-    t["fit"] = time.perf_counter() - t0
-    FM_init = model.FM_12.copy()
-    t0 = time.perf_counter()
-    p2p_init = model.get_p2p(FM_init)
-    t["initial_point_map"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    FM_icp = model.icp_refine(FM_init, nit=10)
-    p2p_icp = model.get_p2p(FM_icp)
-    t["icp"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    FM_zo = model.zoomout_refine(FM_init, nit=ZO_NIT, step=ZO_STEP)
-    p2p_zo = model.get_p2p(FM_zo)
-    t["zoomout"] = time.perf_counter() - t0
-    # The pipeline opsurf runs by default: preprocess, fit, init p2p, ZoomOut (no ICP).
-    t["pipeline"] = t["preprocess"] + t["fit"] + t["initial_point_map"] + t["zoomout"]
-    return t, {"init": p2p_init, "icp": p2p_icp, "zoomout": p2p_zo}
+    model.preprocess(n_descr=N_DESCR, descr_type="WKS", k_process=K_PROCESS, k_descr=K_PROCESS,
+                     subsample_step=DESCR_STEP)
+    t_pre = time.perf_counter() - t0
+    out = {}
+    for var in variants:
+        t = {"load": t_load, "preprocess": t_pre}
+        t0 = time.perf_counter()
+        model.fit(K=(K_FIT, K_FIT), w_descr=1e-1, w_lap=1e-3, w_dcomm=1, w_orient=VARIANTS[var],
+                  use_resolvent_laplacian=False, normalize_weights=False)
+        t["fit"] = time.perf_counter() - t0
+        FM_init = model.FM_12.copy()
+        t0 = time.perf_counter()
+        p2p_init = model.get_p2p(FM_init)
+        t["initial_point_map"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        FM_icp = model.icp_refine(FM_init, nit=10)
+        p2p_icp = model.get_p2p(FM_icp)
+        t["icp"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        FM_zo = model.zoomout_refine(FM_init, nit=ZO_NIT, step=ZO_STEP)
+        p2p_zo = model.get_p2p(FM_zo)
+        t["zoomout"] = time.perf_counter() - t0
+        # The pipeline opsurf runs by default: preprocess, fit, init p2p, ZoomOut (no ICP).
+        t["pipeline"] = t["preprocess"] + t["fit"] + t["initial_point_map"] + t["zoomout"]
+        out[var] = (t, {"init": p2p_init, "icp": p2p_icp, "zoomout": p2p_zo})
+    return out
 
 
 def main():
@@ -113,10 +128,13 @@ def main():
     ap.add_argument("--sizes", default=None)
     ap.add_argument("--shared", default=None)
     ap.add_argument("--workdir", default="target/bench/peers")
-    ap.add_argument("--pairs-per-family", type=int, default=int(os.environ.get("OPSURF_FMAP_PAIRS", "5")))
+    ap.add_argument("--pairs-per-family", type=int, default=int(os.environ.get("OPSURF_FMAP_PAIRS", "2")))
     ap.add_argument("--no-hires", action="store_true", default=os.environ.get("OPSURF_FMAP_NO_HIRES") == "1")
     ap.add_argument("--no-real", action="store_true", help="only the benchmark pairs' timings")
-    ap.add_argument("--gorilla-pairs", type=int, default=int(os.environ.get("OPSURF_FMAP_GORILLA_PAIRS", "8")))
+    ap.add_argument("--no-bench", action="store_true", default=os.environ.get("OPSURF_FMAP_NO_BENCH") == "1",
+                    help="only the real pairs (no timing of the benchmark pairs)")
+    ap.add_argument("--gorilla-pairs", type=int, default=int(os.environ.get("OPSURF_FMAP_GORILLA_PAIRS", "2")))
+    ap.add_argument("--variants", default=os.environ.get("OPSURF_FMAP_VARIANTS", "on,off"))
     args = ap.parse_args()
     out = []
     try:
@@ -131,7 +149,7 @@ def main():
     # Benchmark pairs (benches/benches/fmap.rs): "5k" = TOSCA remeshed cat0 -> cat1 (about 5k
     # vertices), "50k" = TOSCA hires michael11 -> michael12 (52,565 vertices).
     bench_pairs = []
-    if args.shared:
+    if args.shared and not args.no_bench:
         bench_pairs = [
             ("5k", os.path.join(args.shared, "data", "tosca", "remeshed_5k", "cat0.off"),
              os.path.join(args.shared, "data", "tosca", "remeshed_5k", "cat1.off")),
@@ -142,33 +160,38 @@ def main():
     for label, ps, pt in bench_pairs:
         if (wanted is not None and label not in wanted) or not os.path.exists(ps):
             continue
-        timed[(ps, pt)] = run_pair(TriMesh, FunctionalMapping, ps, pt)
-        t = timed[(ps, pt)][0]
+        timed[(ps, pt)] = run_pair(TriMesh, FunctionalMapping, ps, pt, ["on"])
+        t = timed[(ps, pt)]["on"][0]
         log(f"peers: pyFM pipeline {label}: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
-        for stage in ("pipeline", "preprocess", "fit", "zoomout"):
-            out.append(dict(peer="pyFM", variant=f"{stage} (K=50, WKS 100, ZoomOut 50->100 step 5)",
+        for stage in ("pipeline", "preprocess", "fit", "initial_point_map", "zoomout"):
+            out.append(dict(peer="pyFM", variant=f"{stage} (K=50, WKS 100, dcomm 1, orient 1, ZoomOut 50->100 step 5)",
                             compare=f"fmap_{stage}", size=label, median_ns=t[stage] * 1e9, runs=1))
 
     if args.shared and not args.no_real:
         workdir = os.path.join(args.workdir, "fmap")
         os.makedirs(workdir, exist_ok=True)
         record = dict(peer="pyFM", version=_version(), threads=THREADS,
-                      settings=dict(k_process=K_PROCESS, k_fit=K_FIT, n_descr=N_DESCR, w_descr=0.1, w_lap=1e-3,
-                                    w_dcomm=0, w_orient=0, zoomout=f"{K_FIT}->{K_FIT + ZO_NIT * ZO_STEP} step {ZO_STEP}",
-                                    icp_nit=10),
+                      settings=dict(k_process=K_PROCESS, k_fit=K_FIT, n_descr=N_DESCR, subsample_step=DESCR_STEP, w_descr=0.1, w_lap=1e-3,
+                                    w_dcomm=1, w_orient=VARIANTS, laplacian_mask="squared difference",
+                                    normalize_weights=False,
+                                    zoomout=f"{K_FIT}->{K_FIT + ZO_NIT * ZO_STEP} step {ZO_STEP}", icp_nit=10),
                       pairs=[])
+        variants = [v.strip() for v in args.variants.split(",") if v.strip() in VARIANTS]
         for fam, s, tname, ps, pt in families(args.shared, args.pairs_per_family, not args.no_hires, args.gorilla_pairs):
-            t, maps = timed[(ps, pt)] if (ps, pt) in timed else run_pair(TriMesh, FunctionalMapping, ps, pt)
-            files = {}
-            for stage, p2p in maps.items():
-                path = os.path.join(workdir, f"{s}__{tname}.{stage}.npy")
-                np.save(path, np.asarray(p2p, dtype=np.int64))
-                files[stage] = os.path.abspath(path)
-            log(f"peers: pyFM {fam} {s} -> {tname}: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
-            record["pairs"].append(dict(family=fam, source=s, target=tname, source_path=ps, target_path=pt,
-                                        timings=t, maps=files))
-            with open(os.path.join(workdir, "pyfm.json"), "w") as f:
-                json.dump(record, f, indent=1)
+            runs = run_pair(TriMesh, FunctionalMapping, ps, pt, variants)
+            for var in variants:
+                t, maps = runs[var]
+                files = {}
+                for stage, p2p in maps.items():
+                    path = os.path.join(workdir, f"{s}__{tname}.{var}.{stage}.npy")
+                    np.save(path, np.asarray(p2p, dtype=np.int64))
+                    files[stage] = os.path.abspath(path)
+                log(f"peers: pyFM {fam} {s} -> {tname} (orientation {var}): "
+                    + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
+                record["pairs"].append(dict(family=fam, source=s, target=tname, variant=var, source_path=ps,
+                                            target_path=pt, timings=t, maps=files))
+                with open(os.path.join(workdir, "pyfm.json"), "w") as f:
+                    json.dump(record, f, indent=1)
     json.dump(out, sys.stdout, indent=1)
     print()
 

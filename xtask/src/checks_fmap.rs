@@ -1,47 +1,410 @@
-//! `cargo xtask verify` checks of the matching pipeline ([`opsurf_fmap::match_shapes`] with its
-//! defaults: k = 100, WKS 100, fit 50 × 50, ZoomOut 50 → 100 step 5) on real pairs:
+//! The matching pipeline on real pairs, side by side with pyFM 1.3.1: the `cargo xtask verify`
+//! group `fmap` and `cargo xtask fmap-record-pyfm`.
 //!
-//! * TOSCA remeshed `cat0` matched to itself: the identity point map exactly and `C_12 = I`;
-//! * TOSCA remeshed `cat0 → cat1`: mean √area-normalised geodesic error (exact geodesics on the
-//!   target, [`EVAL_ROWS`] evenly strided `.vts` rows) of the ZoomOut map below a threshold
-//!   measured on this machine with a margin, and ZoomOut no worse than its initialisation;
-//! * when `target/bench/peers/fmap/pyfm.json` exists (written by `xtask/peers/fmap.py` under
-//!   `cargo xtask bench --peers`), the same pairs' ZoomOut error against pyFM 1.3.1's maps
-//!   evaluated by the same evaluator: opsurf's error at most pyFM's (+2 % for rounding of
-//!   the evaluation rows).
+//! # Pairs and evaluation
 //!
-//! Directions as `opsurf match`: shape 1 = TARGET, shape 2 = SOURCE, `T_21` = SOURCE → TARGET.
+//! Families (the same lists as `xtask/peers/fmap.py`): TOSCA remeshed `cat` and `centaur` pairs
+//! of `test_pairs.txt` (the first [`VERIFY_PER_FAMILY`] of each in verify), TOSCA hires
+//! `cat0 → cat1` (27,894 vertices) and `michael11 → michael12` (52,565), and the gorilla/human
+//! non-isometric pairs (the first [`VERIFY_GORILLA`]). Directions as `opsurf match`: shape 1 =
+//! TARGET (the second name), shape 2 = SOURCE, `T_21` = SOURCE → TARGET.
+//!
+//! Errors: mean √area-normalised exact geodesic error on the TARGET over evenly strided
+//! ground-truth rows ([`EVAL_ROWS`] `.vts` rows, or [`EVAL_ROWS_HIRES`] vertices of the identity
+//! on hires). Flip rate: the fraction of rows whose image is closer (Euclidean, on the TARGET)
+//! to the mirrored truth (`.sym.vts`, or `.sym` on hires) than to the truth; none for gorilla.
+//! Both libraries' maps go through this same evaluator.
+//!
+//! # The pyFM numbers
+//!
+//! `cargo xtask bench --peers` (or `xtask/peers/fmap.py` directly) runs pyFM on every pair and
+//! writes its point maps under `target/bench/peers/fmap/`; `cargo xtask fmap-record-pyfm`
+//! evaluates them here and writes the small committed file [`RESULTS_FILE`] (names, errors,
+//! flip rates, timings; no paths). Verify compares opsurf's errors with it when it exists.
+//!
+//! # Checks (verify)
+//!
+//! * TOSCA remeshed `cat0` matched to itself: the identity point map and `C_12 = I`;
+//! * per family, opsurf's default pipeline (WKS, descriptor + Laplacian + commutativity +
+//!   orientation fit, fast ZoomOut 50 → 100): mean ZoomOut error below a threshold, ZoomOut no
+//!   worse than its initialisation, flip rate of the final map below a threshold on the
+//!   symmetric families; and, when recorded, the family's mean ZoomOut error at most pyFM's
+//!   with the same settings (orientation on) times [`PYFM_MARGIN`];
+//! * the flip rate of the fit without the orientation term is reported on the first pair of
+//!   every TOSCA family (a measurement, no bound).
 
 use crate::verify::Check;
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
+use opsurf_fem_operators::{MassKind, mass};
 use opsurf_fmap::eval::{GroundTruth, SurfaceDistances, map_geodesic_errors};
-use opsurf_fmap::{NoProgress, PipelineConfig, PointMap, match_shapes};
+use opsurf_fmap::{
+    FitConfig, IcpConfig, NoProgress, P2pMethod, PipelineConfig, PointMap, ShapeBasis, fmap_to_p2p, icp,
+    match_shapes,
+};
+use opsurf_mesh_io::TriMesh;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// Ground-truth rows evaluated per pair (every ⌈5000/EVAL_ROWS⌉-th `.vts` row).
+/// `.vts` ground-truth rows evaluated per pair.
 const EVAL_ROWS: usize = 500;
+/// Identity rows evaluated per hires pair.
+const EVAL_ROWS_HIRES: usize = 300;
+/// TOSCA remeshed pairs per family in verify.
+const VERIFY_PER_FAMILY: usize = 3;
+/// Gorilla/human pairs in verify.
+const VERIFY_GORILLA: usize = 4;
+/// The committed pyFM results, relative to the workspace root.
+pub(crate) const RESULTS_FILE: &str = "xtask/peers/fmap_pyfm_results.json";
+/// opsurf's family mean ZoomOut error may exceed pyFM's by this factor.
+const PYFM_MARGIN: f64 = 1.02;
 
-/// `(name, source mesh, target mesh, source .vts, target .vts, threshold on the mean ZoomOut
-/// error)`. Thresholds: measured mean error (see the comments) plus a margin of about 15 %.
-const PAIRS: &[(&str, &str, &str, &str, &str, f64)] = &[
-    (
-        "cat0 → cat1",
-        "data/tosca/remeshed_5k/cat0.off",
-        "data/tosca/remeshed_5k/cat1.off",
-        "data/tosca/remeshed_5k/corres/cat0.vts",
-        "data/tosca/remeshed_5k/corres/cat1.vts",
-        CAT_THRESHOLD,
-    ),
+/// `(family, threshold on the family's mean ZoomOut error, threshold on its mean flip rate)`.
+/// Thresholds: the errors measured on this machine (in the comments) plus about 25 %.
+const THRESHOLDS: &[(&str, f64, Option<f64>)] = &[
+    ("tosca_cat", 0.06, Some(0.10)),
+    ("tosca_centaur", 0.06, Some(0.10)),
+    ("tosca_hires_cat", 0.06, Some(0.10)),
+    ("tosca_hires_michael", 0.08, Some(0.15)),
+    ("gorilla_human", 0.30, None),
 ];
 
-/// cat0 → cat1, default pipeline: measured mean error 0.409 after ZoomOut (init 0.421; exact
-/// geodesics, 500 rows) on this machine; threshold with a 15 % margin. This is a regression
-/// guard, not a quality target: pyFM 1.3.1 with the same energy reaches 0.28 (see the module
-/// docs and the pyFM comparison check).
-const CAT_THRESHOLD: f64 = 0.47;
+/// The ground truth of a pair.
+#[derive(Clone, Debug)]
+enum Truth {
+    /// `.vts` rows (source file, target file) and the mirrored target rows when they exist.
+    Vts { source: PathBuf, target: PathBuf, target_sym: Option<PathBuf> },
+    /// Same connectivity (vertex i ↔ vertex i), with the class's `.sym` file.
+    Identity { sym: Option<PathBuf> },
+}
 
-/// The ZoomOut error may exceed pyFM's by this factor (evaluation rounding).
-const PYFM_MARGIN: f64 = 1.02;
+/// One pair of a family.
+#[derive(Clone, Debug)]
+pub(crate) struct Pair {
+    pub(crate) family: String,
+    pub(crate) source: String,
+    pub(crate) target: String,
+    source_path: PathBuf,
+    target_path: PathBuf,
+    truth: Truth,
+}
+
+fn read_pairs(path: &Path) -> Result<Vec<(String, String)>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    Ok(text
+        .lines()
+        .filter_map(|l| {
+            let mut it = l.split_whitespace();
+            Some((it.next()?.to_owned(), it.next()?.to_owned()))
+        })
+        .collect())
+}
+
+/// The pairs of every family (at most `per_family` TOSCA remeshed pairs per class, `hires`
+/// pairs, at most `gorilla` gorilla/human pairs), as `xtask/peers/fmap.py` lists them.
+pub(crate) fn pairs(shared: &Path, per_family: usize, hires: bool, gorilla: usize) -> Result<Vec<Pair>> {
+    let mut out = Vec::new();
+    let rem = shared.join("data/tosca/remeshed_5k");
+    let all = read_pairs(&rem.join("test_pairs.txt"))?;
+    for fam in ["cat", "centaur"] {
+        let sel = all.iter().filter(|(s, _)| s.trim_end_matches(|c: char| c.is_ascii_digit()) == fam);
+        for (s, t) in sel.take(per_family) {
+            let sym = rem.join(format!("corres/{t}.sym.vts"));
+            out.push(Pair {
+                family: format!("tosca_{fam}"),
+                source: s.clone(),
+                target: t.clone(),
+                source_path: rem.join(format!("{s}.off")),
+                target_path: rem.join(format!("{t}.off")),
+                truth: Truth::Vts {
+                    source: rem.join(format!("corres/{s}.vts")),
+                    target: rem.join(format!("corres/{t}.vts")),
+                    target_sym: sym.exists().then_some(sym),
+                },
+            });
+        }
+    }
+    if hires {
+        let hd = shared.join("data/tosca/hires");
+        for (s, t, class) in [("cat0", "cat1", "cat"), ("michael11", "michael12", "michael")] {
+            let sym = hd.join(format!("symmetry/{class}.sym"));
+            out.push(Pair {
+                family: format!("tosca_hires_{class}"),
+                source: s.to_owned(),
+                target: t.to_owned(),
+                source_path: hd.join(format!("{s}.off")),
+                target_path: hd.join(format!("{t}.off")),
+                truth: Truth::Identity { sym: sym.exists().then_some(sym) },
+            });
+        }
+    }
+    let gd = shared.join("data/nonisometric/tosca_gorilla_human_5k");
+    for (s, t) in read_pairs(&gd.join("test_pairs.txt"))?.into_iter().take(gorilla) {
+        out.push(Pair {
+            family: "gorilla_human".to_owned(),
+            source_path: gd.join(format!("{s}.off")),
+            target_path: gd.join(format!("{t}.off")),
+            truth: Truth::Vts {
+                source: gd.join(format!("corres/{s}.vts")),
+                target: gd.join(format!("corres/{t}.vts")),
+                target_sym: None,
+            },
+            source: s,
+            target: t,
+        });
+    }
+    Ok(out)
+}
+
+/// Every ⌈len/max⌉-th row of `truth`.
+fn stride(truth: &GroundTruth, max: usize) -> Result<GroundTruth> {
+    let step = truth.len().div_ceil(max).max(1);
+    let (n2, n1) = truth.sizes();
+    let v2 = truth.vertices2().iter().step_by(step).copied().collect();
+    let v1 = truth.vertices1().iter().step_by(step).copied().collect();
+    Ok(GroundTruth::new(v2, v1, n2, n1)?)
+}
+
+/// The loaded pair with its evaluator.
+pub(crate) struct Loaded {
+    pub(crate) source: TriMesh,
+    pub(crate) target: TriMesh,
+    truth: GroundTruth,
+    mirror: Option<GroundTruth>,
+    distances: SurfaceDistances,
+}
+
+/// Errors of one map.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug)]
+pub(crate) struct MapScore {
+    pub(crate) mean_error: f64,
+    pub(crate) flip_rate: Option<f64>,
+}
+
+impl Loaded {
+    pub(crate) fn new(pair: &Pair) -> Result<Self> {
+        let read = |p: &Path| opsurf_mesh_io::read(p).with_context(|| format!("loading {}", p.display()));
+        let (source, target) = (read(&pair.source_path)?, read(&pair.target_path)?);
+        let (n2, n1) = (source.n_vertices(), target.n_vertices());
+        let (truth, mirror) = match &pair.truth {
+            Truth::Vts { source: vs, target: vt, target_sym } => {
+                let truth = stride(&GroundTruth::read_vts(vs, vt, n2, n1)?, EVAL_ROWS)?;
+                let mirror = match target_sym {
+                    Some(sym) => Some(stride(&GroundTruth::read_vts(vs, sym, n2, n1)?, EVAL_ROWS)?),
+                    None => None,
+                };
+                (truth, mirror)
+            }
+            Truth::Identity { sym } => {
+                if n1 != n2 {
+                    bail!("{} and {} differ in size", pair.source, pair.target);
+                }
+                let truth = stride(&GroundTruth::identity(n1)?, EVAL_ROWS_HIRES)?;
+                let mirror = match sym {
+                    Some(path) => {
+                        let sym = opsurf_mesh_io::corres::read_sym(path)?;
+                        if sym.len() != n1 {
+                            bail!("{} has {} lines, the mesh {n1} vertices", path.display(), sym.len());
+                        }
+                        let v1 = truth.vertices2().iter().map(|&s| sym[s as usize]).collect();
+                        Some(GroundTruth::new(truth.vertices2().to_vec(), v1, n2, n1)?)
+                    }
+                    None => None,
+                };
+                (truth, mirror)
+            }
+        };
+        let distances = SurfaceDistances::exact(&target)?;
+        Ok(Self { source, target, truth, mirror, distances })
+    }
+
+    /// Mean geodesic error and flip rate of `T_21`.
+    pub(crate) fn score(&self, T_21: &PointMap) -> Result<MapScore> {
+        let e = map_geodesic_errors(T_21, &self.truth, &self.distances, None)?;
+        Ok(MapScore { mean_error: e.mean, flip_rate: self.flip_rate(T_21) })
+    }
+
+    /// The flip rate of `T_21` (module docs), when the mirrored truth is known.
+    pub(crate) fn flip_rate(&self, T_21: &PointMap) -> Option<f64> {
+        let mirror = self.mirror.as_ref()?;
+        let p = self.target.positions();
+        let d = |a: u32, b: u32| {
+            let (a, b) = (p[a as usize], p[b as usize]);
+            (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>()
+        };
+        let rows = self.truth.vertices2().iter().zip(self.truth.vertices1()).zip(mirror.vertices1());
+        let flips = rows
+            .filter(|&((&y, &x), &xm)| d(T_21.T_21()[y as usize], xm) < d(T_21.T_21()[y as usize], x))
+            .count();
+        #[allow(clippy::cast_precision_loss)]
+        Some(flips as f64 / self.truth.len().max(1) as f64)
+    }
+}
+
+/// opsurf's scores on one pair.
+struct OpsurfPair {
+    init: MapScore,
+    icp: MapScore,
+    zoomout: MapScore,
+    seconds: f64,
+    /// The flip rate of the fit without the orientation term (only when asked).
+    flip_without_orientation: Option<f64>,
+}
+
+fn run_opsurf(pair: &Loaded, without_orientation: bool) -> Result<OpsurfPair> {
+    let config = PipelineConfig::default();
+    let r = match_shapes(&pair.target, &pair.source, &config, &mut NoProgress)?;
+    let (A1, A2) = (mass(&pair.target, MassKind::Lumped), mass(&pair.source, MassKind::Lumped));
+    let b1 = ShapeBasis::from_basis(&r.basis1, A1.as_ref())?;
+    let b2 = ShapeBasis::from_basis(&r.basis2, A2.as_ref())?;
+    let (_, T_icp, _) = icp(&r.C_12_fit, &b1, &b2, &IcpConfig::default())?;
+    let flip_without_orientation = if without_orientation {
+        let descr = |b: &opsurf_spectral::Basis| {
+            opsurf_spectral::descriptors::wks_auto(
+                &b.Lambda,
+                b.Phi(),
+                config.n_descriptors,
+                opsurf_spectral::descriptors::WksSampling::PyFm,
+            )
+        };
+        let (F1, F2) = (descr(&r.basis1)?, descr(&r.basis2)?);
+        let fit = FitConfig { orientation_weight: 0.0, ..config.fit };
+        let (C, _) = opsurf_fmap::fit_with_meshes(
+            &b1,
+            &b2,
+            &pair.target,
+            &pair.source,
+            F1.as_ref(),
+            F2.as_ref(),
+            &fit,
+        )?;
+        pair.flip_rate(&fmap_to_p2p(&C, &b1, &b2, P2pMethod::Standard)?)
+    } else {
+        None
+    };
+    Ok(OpsurfPair {
+        init: pair.score(&r.T_21_fit)?,
+        icp: pair.score(&T_icp)?,
+        zoomout: pair.score(&r.T_21)?,
+        seconds: r.info.timings.total,
+        flip_without_orientation,
+    })
+}
+
+/// The committed record of pyFM's results.
+#[derive(Serialize, Deserialize, Debug)]
+pub(crate) struct PyfmResults {
+    peer: String,
+    version: String,
+    threads: String,
+    settings: serde_json::Value,
+    evaluation: String,
+    pairs: Vec<PyfmPair>,
+}
+
+#[derive(Serialize, Deserialize, Debug, Clone)]
+struct PyfmPair {
+    family: String,
+    source: String,
+    target: String,
+    /// `on` (w_orient = 1) or `off` (w_orient = 0); both with w_dcomm = 1.
+    variant: String,
+    init: MapScore,
+    icp: MapScore,
+    zoomout: MapScore,
+    seconds: BTreeMap<String, f64>,
+}
+
+/// `cargo xtask fmap-record-pyfm`: evaluates the pyFM maps of the last peer run and writes
+/// [`RESULTS_FILE`].
+pub(crate) fn record_pyfm() -> Result<()> {
+    let shared =
+        crate::shared::shared_dir().context("no shared data directory (../shared or $OPSURF_SHARED)")?;
+    // The peer run of `bench --peers` and, when it exists, a separate run on the hires pairs
+    // (`fmap.py --workdir target/bench/peers/hires --pairs-per-family 0 --gorilla-pairs 0`).
+    let bench = crate::shared::target_dir()?.join("bench/peers");
+    let mut records = Vec::new();
+    for run in [bench.join("fmap/pyfm.json"), bench.join("hires/fmap/pyfm.json")] {
+        if let Ok(text) = std::fs::read_to_string(&run) {
+            records.push(
+                serde_json::from_str::<serde_json::Value>(&text)
+                    .with_context(|| format!("parsing {}", run.display()))?,
+            );
+        }
+    }
+    let Some(record) = records.first().cloned() else {
+        bail!("no {} (run `cargo xtask bench --peers` first)", bench.join("fmap/pyfm.json").display());
+    };
+    let entries: Vec<serde_json::Value> =
+        records.iter().filter_map(|r| r["pairs"].as_array()).flatten().cloned().collect();
+    let all = pairs(&shared, usize::MAX, true, usize::MAX)?;
+    let mut out = Vec::new();
+    let mut cache: Option<(String, String, Loaded)> = None;
+    for entry in &entries {
+        let field =
+            |k: &str| entry[k].as_str().map(str::to_owned).with_context(|| format!("pyfm.json: no {k}"));
+        let (s, t, variant) = (field("source")?, field("target")?, field("variant")?);
+        let Some(pair) = all.iter().find(|p| p.source == s && p.target == t) else {
+            eprintln!("fmap-record-pyfm: {s} → {t} is not a known pair, skipped");
+            continue;
+        };
+        if cache.as_ref().is_none_or(|(cs, ct, _)| *cs != s || *ct != t) {
+            cache = Some((s.clone(), t.clone(), Loaded::new(pair)?));
+        }
+        let loaded = &cache.as_ref().context("cache")?.2;
+        let score = |stage: &str| -> Result<MapScore> {
+            let path = entry["maps"][stage].as_str().with_context(|| format!("pyfm.json: no {stage} map"))?;
+            let map = opsurf_mesh_io::npy::read_npy(path)?.to_indices()?;
+            loaded.score(&PointMap::new(map, loaded.target.n_vertices())?)
+        };
+        let seconds = entry["timings"]
+            .as_object()
+            .map(|m| m.iter().filter_map(|(k, v)| Some((k.clone(), v.as_f64()?))).collect())
+            .unwrap_or_default();
+        let p = PyfmPair {
+            family: pair.family.clone(),
+            source: s,
+            target: t,
+            variant,
+            init: score("init")?,
+            icp: score("icp")?,
+            zoomout: score("zoomout")?,
+            seconds,
+        };
+        eprintln!(
+            "fmap-record-pyfm: {} {} → {} ({}): init {:.4}, ICP {:.4}, ZoomOut {:.4}, flip {:?}",
+            p.family,
+            p.source,
+            p.target,
+            p.variant,
+            p.init.mean_error,
+            p.icp.mean_error,
+            p.zoomout.mean_error,
+            p.zoomout.flip_rate
+        );
+        out.push(p);
+    }
+    let results = PyfmResults {
+        peer: "pyFM".to_owned(),
+        version: record["version"].as_str().unwrap_or("unknown").to_owned(),
+        threads: record["threads"].as_str().unwrap_or("?").to_owned(),
+        settings: record["settings"].clone(),
+        evaluation: format!(
+            "opsurf's evaluator (xtask/src/checks_fmap.rs): exact geodesics on the target, sqrt(area)-normalised, \
+             {EVAL_ROWS} strided .vts rows ({EVAL_ROWS_HIRES} identity rows on hires); flip rate against the mirrored truth"
+        ),
+        pairs: out,
+    };
+    let path = crate::shared::workspace_root().join(RESULTS_FILE);
+    std::fs::write(&path, serde_json::to_string_pretty(&results)? + "\n")?;
+    eprintln!("fmap-record-pyfm: wrote {}", path.display());
+    Ok(())
+}
+
+fn load_results() -> Option<PyfmResults> {
+    let text = std::fs::read_to_string(crate::shared::workspace_root().join(RESULTS_FILE)).ok()?;
+    serde_json::from_str(&text).ok()
+}
 
 /// The group of `GROUPS` in `checks.rs`.
 pub(crate) fn fmap_pipeline(shared: &Path, checks: &mut Vec<Check>) {
@@ -50,12 +413,9 @@ pub(crate) fn fmap_pipeline(shared: &Path, checks: &mut Vec<Check>) {
         Ok(mut c) => checks.append(&mut c),
         Err(e) => checks.push(Check::failed(name, &e)),
     }
-    let pyfm = load_pyfm();
-    for &(name, source, target, vts_s, vts_t, threshold) in PAIRS {
-        match pair_checks(shared, name, source, target, vts_s, vts_t, threshold, pyfm.as_ref()) {
-            Ok(mut c) => checks.append(&mut c),
-            Err(e) => checks.push(Check::failed(format!("fmap pipeline {name}"), &e)),
-        }
+    match family_checks(shared) {
+        Ok(mut c) => checks.append(&mut c),
+        Err(e) => checks.push(Check::failed("fmap pipeline: pair families", &e)),
     }
 }
 
@@ -79,86 +439,100 @@ fn identity_check(shared: &Path) -> Result<Vec<Check>> {
             0.0,
             format!("n = {}, {:.2} s", mesh.n_vertices(), r.info.timings.total),
         ),
-        Check::measured("fmap pipeline cat0 → cat0: max |C_12 − I| (100 × 100)", off, 1e-8, "ZoomOut output"),
+        Check::measured(
+            "fmap pipeline cat0 → cat0: max |C_12 − I| (100 × 100)",
+            off,
+            1e-6,
+            "fast ZoomOut output",
+        ),
     ])
 }
 
-#[allow(clippy::too_many_arguments)]
-fn pair_checks(
-    shared: &Path,
-    name: &str,
-    source: &str,
-    target: &str,
-    vts_s: &str,
-    vts_t: &str,
-    threshold: f64,
-    pyfm: Option<&serde_json::Value>,
-) -> Result<Vec<Check>> {
-    let read = |p: &str| opsurf_mesh_io::read(shared.join(p)).with_context(|| format!("loading {p}"));
-    let (mesh_s, mesh_t) = (read(source)?, read(target)?);
-    let r = match_shapes(&mesh_t, &mesh_s, &PipelineConfig::default(), &mut NoProgress)?;
-    let (n2, n1) = (mesh_s.n_vertices(), mesh_t.n_vertices());
-    let truth = GroundTruth::read_vts(shared.join(vts_s), shared.join(vts_t), n2, n1)?;
-    let truth = stride(&truth, EVAL_ROWS)?;
-    let distances = SurfaceDistances::exact(&mesh_t)?;
-    let init = map_geodesic_errors(&r.T_21_fit, &truth, &distances, None)?;
-    let zoom = map_geodesic_errors(&r.T_21, &truth, &distances, None)?;
-    let mut checks = vec![
-        Check::measured(
-            format!("fmap pipeline {name}: mean geodesic error, ZoomOut"),
-            zoom.mean,
+#[derive(Default)]
+struct FamilyStats {
+    pairs: Vec<String>,
+    init: Vec<f64>,
+    icp: Vec<f64>,
+    zoomout: Vec<f64>,
+    flips: Vec<f64>,
+    flip_off: Option<f64>,
+    seconds: f64,
+}
+
+fn mean(v: &[f64]) -> f64 {
+    #[allow(clippy::cast_precision_loss)]
+    let n = v.len().max(1) as f64;
+    v.iter().sum::<f64>() / n
+}
+
+fn family_checks(shared: &Path) -> Result<Vec<Check>> {
+    let pyfm = load_results();
+    let mut families: BTreeMap<String, FamilyStats> = BTreeMap::new();
+    for pair in pairs(shared, VERIFY_PER_FAMILY, true, VERIFY_GORILLA)? {
+        let loaded = Loaded::new(&pair)?;
+        let first = !families.contains_key(&pair.family);
+        let r = run_opsurf(&loaded, first && pair.family != "gorilla_human")
+            .with_context(|| format!("{} → {}", pair.source, pair.target))?;
+        let f = families.entry(pair.family.clone()).or_default();
+        f.pairs.push(format!("{}→{}", pair.source, pair.target));
+        f.init.push(r.init.mean_error);
+        f.icp.push(r.icp.mean_error);
+        f.zoomout.push(r.zoomout.mean_error);
+        f.flips.extend(r.zoomout.flip_rate);
+        f.flip_off = f.flip_off.or(r.flip_without_orientation);
+        f.seconds += r.seconds;
+    }
+    let mut checks = Vec::new();
+    for (family, f) in &families {
+        let (zo, init, icp) = (mean(&f.zoomout), mean(&f.init), mean(&f.icp));
+        let Some(&(_, threshold, flip_threshold)) = THRESHOLDS.iter().find(|t| t.0 == family) else {
+            bail!("no threshold for the family {family}");
+        };
+        checks.push(Check::measured(
+            format!("fmap {family}: mean geodesic error after ZoomOut ({} pairs)", f.pairs.len()),
+            zo,
             threshold,
-            format!(
-                "init {:.4}, ZoomOut {:.4} (√area-normalised, {} rows, exact); pipeline {:.2} s",
-                init.mean,
-                zoom.mean,
-                zoom.errors.len(),
-                r.info.timings.total
-            ),
-        ),
-        Check::measured(
-            format!("fmap pipeline {name}: ZoomOut error / init error"),
-            zoom.mean / init.mean,
+            format!("init {init:.4}, ICP {icp:.4}, ZoomOut {zo:.4}; pipeline {:.1} s in all", f.seconds),
+        ));
+        checks.push(Check::measured(
+            format!("fmap {family}: ZoomOut error / init error"),
+            zo / init,
             1.0,
             "ZoomOut must not worsen its initialisation",
-        ),
-    ];
-    if let Some(pyfm) = pyfm {
-        let stem = |p: &str| Path::new(p).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-        let (s, t) = (stem(source), stem(target));
-        let entry = pyfm["pairs"].as_array().and_then(|pairs| {
-            pairs.iter().find(|p| p["source"].as_str() == Some(s.as_str()) && p["target"].as_str() == Some(t.as_str()))
-        });
-        if let Some(entry) = entry {
-            let check_name = format!("fmap pipeline {name}: ZoomOut error / pyFM 1.3.1's (same evaluator)");
-            let check = (|| -> Result<Check> {
-                let path = entry["maps"]["zoomout"].as_str().context("pyfm.json: no zoomout map")?;
-                let map = opsurf_mesh_io::npy::read_npy(path)?.to_indices()?;
-                let theirs = map_geodesic_errors(&PointMap::new(map, n1)?, &truth, &distances, None)?;
-                Ok(Check::measured(
-                    check_name.clone(),
-                    zoom.mean / theirs.mean,
+        ));
+        if let Some(flip_threshold) = flip_threshold {
+            checks.push(Check::measured(
+                format!("fmap {family}: flip rate after ZoomOut (orientation term on)"),
+                mean(&f.flips),
+                flip_threshold,
+                match f.flip_off {
+                    Some(off) => {
+                        format!("fit without the orientation term: flip rate {off:.3} on {}", f.pairs[0])
+                    }
+                    None => String::new(),
+                },
+            ));
+        }
+        if let Some(pyfm) = &pyfm {
+            let theirs: Vec<&PyfmPair> = pyfm
+                .pairs
+                .iter()
+                .filter(|p| p.variant == "on" && f.pairs.contains(&format!("{}→{}", p.source, p.target)))
+                .collect();
+            if theirs.len() == f.pairs.len() {
+                let get = |g: fn(&PyfmPair) -> f64| mean(&theirs.iter().map(|p| g(p)).collect::<Vec<_>>());
+                let (p_init, p_icp, p_zo) =
+                    (get(|p| p.init.mean_error), get(|p| p.icp.mean_error), get(|p| p.zoomout.mean_error));
+                checks.push(Check::measured(
+                    format!("fmap {family}: ZoomOut error / pyFM {}'s (same pairs, settings, evaluator)", pyfm.version),
+                    zo / p_zo,
                     PYFM_MARGIN,
-                    format!("opsurf {:.4}, pyFM {:.4}", zoom.mean, theirs.mean),
-                ))
-            })();
-            checks.push(check.unwrap_or_else(|e| Check::failed(check_name, &e)));
+                    format!(
+                        "opsurf init {init:.4} ICP {icp:.4} ZoomOut {zo:.4}; pyFM init {p_init:.4} ICP {p_icp:.4} ZoomOut {p_zo:.4}"
+                    ),
+                ));
+            }
         }
     }
     Ok(checks)
-}
-
-/// Every ⌈len/max⌉-th row of `truth`.
-fn stride(truth: &GroundTruth, max: usize) -> Result<GroundTruth> {
-    let step = truth.len().div_ceil(max).max(1);
-    let (n2, n1) = truth.sizes();
-    let v2 = truth.vertices2().iter().step_by(step).copied().collect();
-    let v1 = truth.vertices1().iter().step_by(step).copied().collect();
-    Ok(GroundTruth::new(v2, v1, n2, n1)?)
-}
-
-/// `target/bench/peers/fmap/pyfm.json`, when a peer run wrote it.
-fn load_pyfm() -> Option<serde_json::Value> {
-    let path: PathBuf = crate::shared::target_dir().ok()?.join("bench/peers/fmap/pyfm.json");
-    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
 }

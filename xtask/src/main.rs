@@ -6,16 +6,18 @@
 //! * `cargo xtask bench [--quick] [--peers] [--save-baseline]` — runs the criterion benchmarks,
 //!   writes `target/bench/<git-rev>.json` and compares with the newest baseline committed under
 //!   `benches/history/`;
+//! * `cargo xtask fmap-record-pyfm` — evaluates the pyFM maps of the last `bench --peers` run
+//!   with opsurf's evaluator and writes the committed `xtask/peers/fmap_pyfm_results.json`;
 //! * `cargo xtask flow-experiments [--quick]` — the vector-field flow experiments (symmetry
 //!   blending, map improvement) with figures under `target/flow/`.
 
 mod bench;
 mod checks;
+mod checks_flow;
 mod checks_fmap;
 mod checks_learning;
-mod checks_flow;
-mod checks_shape_diff;
 mod checks_reconstruct;
+mod checks_shape_diff;
 mod shared;
 mod verify;
 
@@ -36,6 +38,8 @@ enum Command {
     Verify,
     /// Run the criterion benchmarks and compare with the committed baseline.
     Bench(bench::Args),
+    /// Evaluate the pyFM maps of the last `bench --peers` run and write xtask/peers/fmap_pyfm_results.json.
+    FmapRecordPyfm,
     /// Vector-field flow experiments (symmetry blending, map improvement) with figures in target/flow.
     FlowExperiments {
         /// Small sizes (a few minutes).
@@ -49,6 +53,7 @@ fn main() {
     let result: Result<()> = match cli.command {
         Command::Verify => verify::run(),
         Command::Bench(args) => bench::run(&args),
+        Command::FmapRecordPyfm => checks_fmap::record_pyfm(),
         Command::FlowExperiments { quick } => checks_flow::experiments(quick),
     };
     if let Err(e) = result {

@@ -62,9 +62,16 @@ pub(crate) fn run() -> Result<()> {
         );
     };
     let mut checks = Vec::new();
+    // `OPSURF_VERIFY_ONLY=text` runs only the groups whose name contains `text`.
+    let only = std::env::var("OPSURF_VERIFY_ONLY").ok();
     for group in crate::checks::GROUPS {
+        if only.as_deref().is_some_and(|o| !group.name.contains(o)) {
+            continue;
+        }
         eprintln!("verify: {}", group.name);
+        let t = std::time::Instant::now();
         (group.run)(&shared, &mut checks);
+        eprintln!("verify: {:.1} s", t.elapsed().as_secs_f64());
     }
     if checks.is_empty() {
         bail!("no checks ran");

@@ -123,7 +123,9 @@ impl Evaluator {
         let truth = match (&args.gt, &args.gt_vts) {
             (Some(spec), None) if spec == "identity" => {
                 if n1 != n2 {
-                    bail!("--gt identity needs meshes of the same size, but the source has {n2} vertices and the target {n1}");
+                    bail!(
+                        "--gt identity needs meshes of the same size, but the source has {n2} vertices and the target {n1}"
+                    );
                 }
                 GroundTruth::identity(n2)?
             }
@@ -131,8 +133,9 @@ impl Evaluator {
                 .with_context(|| format!("cannot read the ground-truth map {file}"))?,
             (None, Some(vts)) => {
                 let [s, t] = vts.as_slice() else { bail!("--gt-vts takes two files") };
-                GroundTruth::read_vts(s, t, n2, n1)
-                    .with_context(|| format!("cannot read the .vts files {} and {}", s.display(), t.display()))?
+                GroundTruth::read_vts(s, t, n2, n1).with_context(|| {
+                    format!("cannot read the .vts files {} and {}", s.display(), t.display())
+                })?
             }
             _ => bail!("no ground truth given (--gt or --gt-vts)"),
         };
@@ -143,7 +146,11 @@ impl Evaluator {
                 let sym = opsurf_mesh_io::corres::read_sym(path)
                     .with_context(|| format!("cannot read the symmetry file {}", path.display()))?;
                 if sym.len() != n1 {
-                    bail!("the symmetry file {} has {} lines but the target has {n1} vertices", path.display(), sym.len());
+                    bail!(
+                        "the symmetry file {} has {} lines but the target has {n1} vertices",
+                        path.display(),
+                        sym.len()
+                    );
                 }
                 Some(sym)
             }
@@ -222,7 +229,8 @@ pub(crate) fn run(args: &EvalArgs, quiet: bool) -> Result<()> {
         .with_context(|| format!("cannot read the target mesh {}", args.target.display()))?;
     let map = read_map(&args.map, source.n_vertices(), target.n_vertices())?;
     let spinner = Spinner::new(quiet, "geodesic errors".to_owned());
-    let result = Evaluator::load(&args.gt, &source, &target).and_then(|e| Ok((e.summary(&map)?, e.rows_total)));
+    let result =
+        Evaluator::load(&args.gt, &source, &target).and_then(|e| Ok((e.summary(&map)?, e.rows_total)));
     spinner.finish();
     let (summary, rows_total) = result?;
     if args.json {
@@ -230,8 +238,17 @@ pub(crate) fn run(args: &EvalArgs, quiet: bool) -> Result<()> {
         return Ok(());
     }
     println!("map           {}", args.map.display());
-    println!("rows          {} of {rows_total} ground-truth rows ({} geodesics{})", summary.rows, summary.geodesic, if summary.symmetric { ", symmetry-tolerant" } else { "" });
-    println!("mean error    {:.6} (× 10⁻³: {:.2}; normalised by √area of the target)", summary.mean, summary.mean * 1e3);
+    println!(
+        "rows          {} of {rows_total} ground-truth rows ({} geodesics{})",
+        summary.rows,
+        summary.geodesic,
+        if summary.symmetric { ", symmetry-tolerant" } else { "" }
+    );
+    println!(
+        "mean error    {:.6} (× 10⁻³: {:.2}; normalised by √area of the target)",
+        summary.mean,
+        summary.mean * 1e3
+    );
     println!("median error  {:.6}", summary.median);
     println!("max error     {:.6}", summary.max);
     println!("exact hits    {:.2} %", 100.0 * summary.exact_fraction);

@@ -14,6 +14,8 @@
 //!   (functional maps: WKS fit, ZoomOut) and writes the map, the functional map, a report and
 //!   coloured meshes to DIR;
 //! * `opsurf eval MAP --source S --target T --gt GT` computes the geodesic error of a map;
+//! * `opsurf make-pair --out DIR` writes an analytic source, a twisted, moved and permuted
+//!   target, and the ground-truth map between them (a matching demo with known answer);
 //! * `opsurf learn --train PAIRS_FILE --out model.json` learns descriptor weights and a stable
 //!   subspace from pairs with ground truth (thesis ch. 5);
 //! * `opsurf flow SOURCE TARGET --fmap FILE [--init identity|symmetry|MAP.txt] --out DIR` flows a
@@ -35,12 +37,13 @@ mod flow;
 mod generate;
 mod geodesic;
 mod info;
-mod match_cmd;
 mod learn;
+mod make_pair;
+mod match_cmd;
 mod progress;
+mod reconstruct;
 mod render;
 mod shape_diff;
-mod reconstruct;
 mod transfer;
 
 use clap::{Parser, Subcommand};
@@ -83,6 +86,8 @@ enum Command {
     Match(match_cmd::MatchArgs),
     /// Geodesic error of a SOURCE → TARGET vertex map against ground truth.
     Eval(eval::EvalArgs),
+    /// Write an analytic SOURCE, a deformed, moved and permuted TARGET and the ground truth.
+    MakePair(make_pair::MakePairArgs),
     /// Learn descriptor weights and a stable subspace from training pairs with ground truth.
     Learn(learn::LearnArgs),
     /// Reconstruct a shape from its truncated (intrinsic + offset) shape differences.
@@ -111,6 +116,7 @@ fn main() -> ExitCode {
         Command::Render(args) => render::run(args),
         Command::Match(args) => match_cmd::run(args, cli.quiet),
         Command::Eval(args) => eval::run(args, cli.quiet),
+        Command::MakePair(args) => make_pair::run(args, cli.quiet),
         Command::Learn(args) => learn::run(args, cli.quiet),
         Command::Reconstruct(args) => reconstruct::run(args, cli.quiet),
         Command::Transfer(args) => transfer::run(args, cli.quiet),

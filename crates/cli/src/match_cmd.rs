@@ -1,6 +1,14 @@
 //! `opsurf match SOURCE TARGET --out DIR`: a dense correspondence between two meshes with the
-//! functional-map pipeline of [`opsurf_fmap::match_shapes`] (Laplace–Beltrami bases, WKS,
-//! descriptor + Laplacian-commutativity fit at `--k-fit`, optional ICP, ZoomOut to `--k`).
+//! functional-map pipeline of [`opsurf_fmap::match_shapes`]: Laplace–Beltrami bases (k = 100),
+//! WKS (100 energies), the fit at `--k-fit` (50) with descriptor preservation, Laplacian
+//! commutativity, descriptor commutativity and the orientation-preserving term (without it,
+//! left/right-symmetric shapes are often matched to their mirror image), optional ICP, and
+//! fast ZoomOut to `--k` (100) on 500 farthest-point samples (`--zoomout-samples 0`: dense).
+//!
+//! With `--model model.json` (written by `opsurf learn`) the map is instead the learned
+//! weighted map of [`opsurf_learning::match_with_model`], read in the model's stable subspace
+//! when the TARGET is the model's reference shape, then refined by dense ZoomOut from its
+//! leading `--zoomout-k0` (default 20) block to `--k` (at most the model's basis size).
 //!
 //! # Directions
 //!
@@ -31,13 +39,18 @@ use crate::eval::{ErrorSummary, Evaluator, GtArgs};
 use crate::progress::Spinner;
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use faer::Mat;
+use opsurf_fem_operators::{MassKind, mass};
 use opsurf_fmap::{
-    Event, FitConfig, IcpConfig, MatchResult, P2pMethod, PipelineConfig, PointMap, ZoomOutConfig, match_shapes,
+    Event, FitConfig, FunctionalMap, IcpConfig, MatchResult, P2pMethod, PipelineConfig, PointMap, ShapeBasis,
+    ZoomOutConfig, match_shapes, p2p_to_fmap, reverse_point_map,
 };
+use opsurf_learning::{MatchOptions, Model, Refinement, match_with_model};
 use opsurf_mesh_io::TriMesh;
 use opsurf_mesh_io::npy::{NpyArray, write_npy};
 use opsurf_mesh_io::ply::{PlyEncoding, VertexData};
 use serde::Serialize;
+use serde_json::{Value, json};
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -64,40 +77,52 @@ pub(crate) struct MatchArgs {
     /// ZoomOut growth per iteration.
     #[arg(long, default_value_t = 5)]
     zoomout_step: usize,
-    /// ZoomOut starts from the leading k0 × k0 block of the fitted map (default: all of it).
+    /// ZoomOut starts from the leading k0 × k0 block of the fitted map (default: all of it;
+    /// with --model: 20).
     #[arg(long)]
     zoomout_k0: Option<usize>,
     /// Skip ZoomOut (the final map is the fitted or ICP one, at k-fit).
     #[arg(long)]
     no_zoomout: bool,
+    /// Fast ZoomOut on N Euclidean farthest-point samples per shape, with one dense
+    /// conversion at the end (0: dense ZoomOut on every vertex).
+    #[arg(long, value_name = "N", default_value_t = 500)]
+    zoomout_samples: usize,
     /// Run 10 ICP iterations after the fit (before ZoomOut).
     #[arg(long)]
     icp: bool,
     /// Number of WKS descriptors.
     #[arg(long, default_value_t = 100)]
     n_descriptors: usize,
-    /// Orientation-preserving term weight (Ren et al. 2018; 0 = off). Solved by CG / one SPD
-    /// system with the other terms.
-    #[arg(long, default_value_t = 0.0)]
-    orientation_weight: f64,
-    /// Fast ZoomOut on N farthest-point samples per shape (dense conversion only at the end).
-    #[arg(long, value_name = "N")]
-    fast_zoomout: Option<usize>,
-    /// Up axis of the PNG renders.
-    #[arg(long, value_enum, default_value_t = UpArg::Y)]
-    up: UpArg,
     /// Descriptor-preservation weight w_d.
     #[arg(long, default_value_t = 0.1)]
     descriptor_weight: f64,
     /// Laplacian-commutativity weight w_l.
     #[arg(long, default_value_t = 1e-3)]
     laplacian_weight: f64,
+    /// Descriptor-commutativity weight w_dc (Nogneng & Ovsjanikov 2017; 0 = off).
+    #[arg(long, default_value_t = 1.0)]
+    commutativity_weight: f64,
+    /// Orientation-preserving term weight (Ren et al. 2018; relative: 1 makes it as large as
+    /// the other terms at C = I; 0 = off).
+    #[arg(long, default_value_t = 1.0)]
+    orientation_weight: f64,
+    /// Use every N-th descriptor in the commutativity and orientation terms.
+    #[arg(long, value_name = "N", default_value_t = 5)]
+    operator_stride: usize,
+    /// A model written by `opsurf learn`: match with the learned descriptor weights (and its
+    /// stable subspace when TARGET is the model's reference) instead of the WKS fit.
+    #[arg(long, value_name = "model.json")]
+    model: Option<PathBuf>,
+    /// Up axis of the PNG renders.
+    #[arg(long, value_enum, default_value_t = UpArg::Y)]
+    up: UpArg,
     /// Worker threads (results are deterministic for a given thread count).
     #[arg(long, default_value_t = 2)]
     threads: usize,
     #[command(flatten)]
     gt: GtArgs,
-    /// Print report.json to stdout as well.
+    /// Print report.json to stdout (and nothing else).
     #[arg(long)]
     json: bool,
 }
@@ -111,25 +136,6 @@ enum UpArg {
 }
 
 #[derive(Serialize)]
-struct Settings {
-    k_basis: usize,
-    k_fit: usize,
-    k_final: usize,
-    zoomout: bool,
-    zoomout_step: usize,
-    zoomout_k0: Option<usize>,
-    icp: bool,
-    descriptors: String,
-    n_descriptors: usize,
-    descriptor_weight: f64,
-    laplacian_weight: f64,
-    orientation_weight: f64,
-    fast_zoomout_samples: Option<usize>,
-    mass: &'static str,
-    threads: usize,
-}
-
-#[derive(Serialize)]
 struct Shapes {
     source: String,
     target: String,
@@ -140,57 +146,31 @@ struct Shapes {
 }
 
 #[derive(Serialize)]
-struct Timings {
-    bases: f64,
-    descriptors: f64,
-    fit: f64,
-    initial_point_map: f64,
-    icp: f64,
-    zoomout: f64,
-    reverse_point_map: f64,
-    pipeline_total: f64,
-    evaluation: f64,
-    writing: f64,
-}
-
-#[derive(Serialize)]
-struct Energies {
-    fit_descriptor: f64,
-    fit_laplacian: f64,
-    fit_ridge: f64,
-    initial_nn_energy: f64,
-    icp: Vec<(f64, f64)>,
-    zoomout: Vec<ZoomOutStep>,
-    final_nn_energy: f64,
-}
-
-#[derive(Serialize)]
-struct ZoomOutStep {
-    k: usize,
-    nn_energy: f64,
-    orthogonality_defect: f64,
-    changed_vertices: usize,
-}
-
-#[derive(Serialize)]
 struct Errors {
     ground_truth_rows: usize,
     ground_truth_rows_total: usize,
-    init: ErrorSummary,
-    icp: Option<ErrorSummary>,
-    zoomout: Option<ErrorSummary>,
+    /// Per stage, in order (`init`, `icp`, `zoomout`).
+    stages: Vec<StageErrors>,
     final_map: ErrorSummary,
+}
+
+#[derive(Serialize)]
+struct StageErrors {
+    stage: &'static str,
+    #[serde(flatten)]
+    summary: ErrorSummary,
 }
 
 #[derive(Serialize)]
 struct Report {
     command: &'static str,
     conventions: &'static str,
+    method: &'static str,
     shapes: Shapes,
-    settings: Settings,
-    timings_seconds: Timings,
-    energies: Energies,
-    eigensolver_max_residual: [f64; 2],
+    settings: Value,
+    timings_seconds: Value,
+    energies: Value,
+    eigensolver_max_residual: Option<[f64; 2]>,
     errors: Option<Errors>,
     files: Vec<String>,
 }
@@ -200,20 +180,40 @@ const CONVENTIONS: &str = "shape 1 = TARGET, shape 2 = SOURCE; map.txt = T_21 (l
      pull-back on the source; map_target_to_source.txt = T_12; errors are sqrt(area)-normalised geodesic \
      distances on the target";
 
+/// What either method produced, in the library's directions (shape 1 = TARGET).
+struct Outcome {
+    method: &'static str,
+    /// The final SOURCE → TARGET map.
+    T_21: PointMap,
+    /// The final functional map (k_source × k_target).
+    C_12: Mat<f64>,
+    /// The reverse map TARGET → SOURCE.
+    T_12: PointMap,
+    /// The point map after each stage, in order (the last is `T_21`).
+    stages: Vec<(&'static str, PointMap)>,
+    settings: Value,
+    timings: Value,
+    energies: Value,
+    eigensolver_max_residual: Option<[f64; 2]>,
+    total_seconds: f64,
+}
+
 /// Runs the matching job and writes DIR.
 #[allow(clippy::print_stdout)]
 pub(crate) fn run(args: &MatchArgs, quiet: bool) -> Result<()> {
     check_args(args)?;
+    let quiet = quiet || args.json;
     let source = opsurf_mesh_io::read(&args.source)
         .with_context(|| format!("cannot read the source mesh {}", args.source.display()))?;
     let target = opsurf_mesh_io::read(&args.target)
         .with_context(|| format!("cannot read the target mesh {}", args.target.display()))?;
-    let evaluator = if args.gt.given() {
-        Some(Evaluator::load(&args.gt, &source, &target)?)
-    } else {
-        None
+    let model = match &args.model {
+        Some(path) => {
+            Some(Model::load(path).with_context(|| format!("cannot load the model {}", path.display()))?)
+        }
+        None => None,
     };
-    let config = pipeline_config(args);
+    let evaluator = if args.gt.given() { Some(Evaluator::load(&args.gt, &source, &target)?) } else { None };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads)
         .build()
@@ -221,24 +221,21 @@ pub(crate) fn run(args: &MatchArgs, quiet: bool) -> Result<()> {
 
     let spinner = Spinner::new(quiet, "matching".to_owned());
     let bar = spinner.handle();
-    let (n1, n2) = (target.n_vertices(), source.n_vertices());
-    let mut on_event = |event: Event| {
-        if let (Some(bar), Event::Started(stage)) = (&bar, event) {
-            bar.set_message(format!("{} (target n = {n1}, source n = {n2})", stage.name()));
-        }
-    };
-    let result = pool.install(|| {
+    let outcome = pool.install(|| {
         faer::set_global_parallelism(faer::Par::rayon(args.threads));
-        match_shapes(&target, &source, &config, &mut on_event)
+        match &model {
+            None => run_pipeline(args, &source, &target, bar.as_ref()),
+            Some(model) => run_model(args, model, &source, &target, bar.as_ref()),
+        }
     });
     spinner.finish();
-    let result = result.context("matching failed")?;
+    let outcome = outcome?;
 
     let t_eval = std::time::Instant::now();
     let errors = match &evaluator {
         Some(ev) => {
             let spinner = Spinner::new(quiet, "geodesic errors".to_owned());
-            let errors = pool.install(|| evaluate(ev, &result));
+            let errors = pool.install(|| evaluate(ev, &outcome));
             spinner.finish();
             Some(errors?)
         }
@@ -248,7 +245,7 @@ pub(crate) fn run(args: &MatchArgs, quiet: bool) -> Result<()> {
 
     let t_write = std::time::Instant::now();
     let tmp = temp_dir(&args.out)?;
-    let written = write_outputs(&tmp, args, &source, &target, &result, errors, evaluation, t_write);
+    let written = write_outputs(&tmp, args, &source, &target, &outcome, errors, evaluation, t_write);
     let report = match written {
         Ok(report) => report,
         Err(e) => {
@@ -263,10 +260,12 @@ pub(crate) fn run(args: &MatchArgs, quiet: bool) -> Result<()> {
     if args.json {
         println!("{report}");
     } else if !quiet {
-        let t = &result.info.timings;
         eprintln!(
-            "matched {} source vertices to {} target vertices in {:.2} s (bases {:.2}, descriptors {:.2}, fit {:.2}, icp {:.2}, zoomout {:.2})",
-            n2, n1, t.total, t.bases, t.descriptors, t.fit, t.icp, t.zoomout
+            "matched {} source vertices to {} target vertices in {:.2} s ({})",
+            source.n_vertices(),
+            target.n_vertices(),
+            outcome.total_seconds,
+            outcome.method
         );
         eprintln!("wrote {}", args.out.display());
     }
@@ -280,11 +279,30 @@ fn check_args(args: &MatchArgs) -> Result<()> {
     if args.k_fit < 2 {
         bail!("--k-fit must be at least 2");
     }
-    if !args.no_zoomout && args.k < args.k_fit {
+    if args.k < 2 {
+        bail!("--k must be at least 2");
+    }
+    if args.model.is_none() && !args.no_zoomout && args.k < args.k_fit {
         bail!("--k {} must be at least --k-fit {} (ZoomOut grows the map)", args.k, args.k_fit);
     }
     if args.zoomout_step == 0 {
         bail!("--zoomout-step must be at least 1");
+    }
+    if args.operator_stride == 0 {
+        bail!("--operator-stride must be at least 1");
+    }
+    if args.n_descriptors == 0 {
+        bail!("--n-descriptors must be at least 1");
+    }
+    for (name, w) in [
+        ("descriptor-weight", args.descriptor_weight),
+        ("laplacian-weight", args.laplacian_weight),
+        ("commutativity-weight", args.commutativity_weight),
+        ("orientation-weight", args.orientation_weight),
+    ] {
+        if !(w.is_finite() && w >= 0.0) {
+            bail!("--{name} must be a finite non-negative number, got {w}");
+        }
     }
     if args.out.exists() && !args.force {
         bail!("the output directory {} exists; pass --force to replace it", args.out.display());
@@ -295,6 +313,7 @@ fn check_args(args: &MatchArgs) -> Result<()> {
 fn pipeline_config(args: &MatchArgs) -> PipelineConfig {
     let k_final = if args.no_zoomout { args.k_fit } else { args.k };
     let k_basis = k_final.max(args.k_fit);
+    let defaults = PipelineConfig::default();
     PipelineConfig {
         k_basis,
         n_descriptors: args.n_descriptors,
@@ -304,38 +323,269 @@ fn pipeline_config(args: &MatchArgs) -> PipelineConfig {
             k2: args.k_fit,
             descriptor_weight: args.descriptor_weight,
             laplacian_weight: args.laplacian_weight,
+            descriptor_commutativity_weight: args.commutativity_weight,
             orientation_weight: args.orientation_weight,
-            ..FitConfig::default()
+            operator_stride: args.operator_stride,
+            ..defaults.fit
         },
         icp: args.icp.then(IcpConfig::default),
         zoomout: (!args.no_zoomout).then_some(ZoomOutConfig {
             k_max: args.k,
             step: args.zoomout_step,
             method: P2pMethod::Standard,
-            ..ZoomOutConfig::default()
         }),
         zoomout_k0: args.zoomout_k0,
-        zoomout_samples: args.fast_zoomout,
+        zoomout_samples: (args.zoomout_samples > 0).then_some(args.zoomout_samples),
         reverse_map: true,
-        ..PipelineConfig::default()
+        ..defaults
     }
 }
 
-fn evaluate(ev: &Evaluator, result: &MatchResult) -> Result<Errors> {
-    let init = ev.summary(&result.T_21_fit)?;
-    let icp = result.icp.as_ref().map(|(_, T)| ev.summary(T)).transpose()?;
-    let zoomout = if result.info.zoomout.is_some() { Some(ev.summary(&result.T_21)?) } else { None };
-    let final_map = match (&zoomout, &icp) {
-        (Some(z), _) => z.clone(),
-        (None, Some(i)) => i.clone(),
-        (None, None) => init.clone(),
+/// A stage counter for the spinner.
+fn stage_message(bar: Option<&indicatif::ProgressBar>, text: String) {
+    if let Some(bar) = bar {
+        bar.set_message(text);
+    }
+}
+
+fn run_pipeline(
+    args: &MatchArgs,
+    source: &TriMesh,
+    target: &TriMesh,
+    bar: Option<&indicatif::ProgressBar>,
+) -> Result<Outcome> {
+    let config = pipeline_config(args);
+    let (n1, n2) = (target.n_vertices(), source.n_vertices());
+    let n_stages = 4 + usize::from(config.icp.is_some()) + usize::from(config.zoomout.is_some());
+    let mut done = 0;
+    let mut on_event = |event: Event| match event {
+        Event::Started(stage) => {
+            done += 1;
+            stage_message(
+                bar,
+                format!("[{done}/{n_stages}] {} (target n = {n1}, source n = {n2})", stage.name()),
+            );
+        }
+        Event::Finished { .. } => {}
+    };
+    let result = match_shapes(target, source, &config, &mut on_event).context("matching failed")?;
+    pipeline_outcome(args, &config, result, source, target)
+}
+
+fn pipeline_outcome(
+    args: &MatchArgs,
+    config: &PipelineConfig,
+    mut result: MatchResult,
+    source: &TriMesh,
+    target: &TriMesh,
+) -> Result<Outcome> {
+    // Fast ZoomOut fits its last map on the samples by least squares, which is only
+    // approximate where a sample's image is not itself a sample (always, between differently
+    // sampled shapes). Write instead the A-weighted projection of the final dense point map,
+    // so that fmap.txt, map.txt and the reverse map agree (C = diag(±1) exactly for a
+    // permuted isometric copy).
+    let fmap_from_final_map = config.zoomout_samples.is_some() && result.info.zoomout.is_some();
+    if fmap_from_final_map {
+        let (A1, A2) = (mass(target, MassKind::Lumped), mass(source, MassKind::Lumped));
+        let b1 = ShapeBasis::from_basis(&result.basis1, A1.as_ref())?;
+        let b2 = ShapeBasis::from_basis(&result.basis2, A2.as_ref())?;
+        let (k1, k2) = (result.C_12.k1(), result.C_12.k2());
+        let C = p2p_to_fmap(&result.T_21, &b1, &b2, k1, k2)?;
+        result.T_12 = Some(reverse_point_map(&C, &b1, &b2)?);
+        result.C_12 = C;
+    }
+    let info = &result.info;
+    let t = &info.timings;
+    let settings = json!({
+        "k_basis": result.basis1.k(),
+        "k_fit": args.k_fit,
+        "k_final": result.C_12.k1(),
+        "descriptors": "WKS (pyFM mesh_WKS sampling, band-sum scaled, A-normalised)",
+        "n_descriptors": info.n_descriptors,
+        "descriptor_weight": config.fit.descriptor_weight,
+        "laplacian_weight": config.fit.laplacian_weight,
+        "laplacian_mask": "squared difference",
+        "commutativity_weight": config.fit.descriptor_commutativity_weight,
+        "orientation_weight": config.fit.orientation_weight,
+        "orientation_weight_relative": config.fit.orientation_relative,
+        "operator_stride": config.fit.operator_stride,
+        "fit_solver": format!("{:?}", info.fit.solver),
+        "fit_converged": info.fit.converged,
+        "fit_cg_iterations": info.fit.cg_iterations.len(),
+        "orientation_weight_used": info.fit.orientation_weight_used,
+        "icp": info.icp.is_some(),
+        "zoomout": info.zoomout.is_some(),
+        "zoomout_k0": config.zoomout_k0.unwrap_or(args.k_fit),
+        "zoomout_step": args.zoomout_step,
+        "zoomout_samples": config.zoomout_samples,
+        "fmap_written": if fmap_from_final_map {
+            "A-weighted projection of the final point map (fast ZoomOut's sample fit is approximate)"
+        } else {
+            "the pipeline's final functional map"
+        },
+        "mass": "lumped",
+        "threads": args.threads,
+    });
+    let timings = json!({
+        "bases": t.bases,
+        "descriptors": t.descriptors,
+        "fit": t.fit,
+        "initial_point_map": t.initial_point_map,
+        "icp": t.icp,
+        "zoomout": t.zoomout,
+        "reverse_point_map": t.reverse_point_map,
+        "pipeline_total": t.total,
+    });
+    let zoomout_steps: Vec<Value> = info
+        .zoomout
+        .as_ref()
+        .map(|z| {
+            z.iterations
+                .iter()
+                .map(|it| {
+                    json!({"k": it.k, "nn_energy": it.nn_energy, "orthogonality_defect": it.orthogonality_defect,
+                           "changed_vertices": it.changed_vertices})
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let icp_steps: Vec<Value> = info
+        .icp
+        .as_ref()
+        .map(|i| i.iterations.iter().map(|it| json!({"energy": it.energy, "change": it.change})).collect())
+        .unwrap_or_default();
+    let energies = json!({
+        "fit_descriptor": info.fit.descriptor_energy,
+        "fit_laplacian": info.fit.laplacian_energy,
+        "fit_commutativity": info.fit.descriptor_commutativity_energy,
+        "fit_orientation": info.fit.orientation_energy,
+        "fit_ridge": info.fit.ridge_energy,
+        "initial_nn_energy": info.initial_nn_energy,
+        "icp": icp_steps,
+        "zoomout": zoomout_steps,
+        "final_nn_energy": info.zoomout.as_ref().map(|z| z.final_energy)
+            .or(info.icp.as_ref().map(|i| i.final_energy)).unwrap_or(info.initial_nn_energy),
+    });
+    let mut stages = vec![("init", result.T_21_fit.clone())];
+    if let Some((_, T)) = &result.icp {
+        stages.push(("icp", T.clone()));
+    }
+    if info.zoomout.is_some() {
+        stages.push(("zoomout", result.T_21.clone()));
+    }
+    let T_12 = result.T_12.clone().context("the pipeline returned no reverse map")?;
+    Ok(Outcome {
+        method: "functional maps (WKS fit, ZoomOut)",
+        C_12: result.C_12.C_12().to_owned(),
+        T_21: result.T_21,
+        T_12,
+        stages,
+        settings,
+        timings,
+        energies,
+        eigensolver_max_residual: Some([info.eigs[0].max_residual, info.eigs[1].max_residual]),
+        total_seconds: t.total,
+    })
+}
+
+fn run_model(
+    args: &MatchArgs,
+    model: &Model,
+    source: &TriMesh,
+    target: &TriMesh,
+    bar: Option<&indicatif::ProgressBar>,
+) -> Result<Outcome> {
+    let t_total = std::time::Instant::now();
+    let n_stages = 3 + usize::from(!args.no_zoomout);
+    stage_message(bar, format!("[1/{n_stages}] bases and learned descriptors (basis {})", model.basis_size));
+    let t = std::time::Instant::now();
+    let eigs = opsurf_spectral::EigsOptions::default();
+    let (r1, r2) = rayon::join(|| model.prepare(target, &eigs), || model.prepare(source, &eigs));
+    let shape1 = r1.context("cannot prepare the target with the model's recipe")?;
+    let shape2 = r2.context("cannot prepare the source with the model's recipe")?;
+    let t_prepare = t.elapsed().as_secs_f64();
+
+    stage_message(
+        bar,
+        format!("[2/{n_stages}] learned map{}", if args.no_zoomout { "" } else { " and ZoomOut" }),
+    );
+    let k_max = args.k.min(model.basis_size);
+    let k0 = args.zoomout_k0.unwrap_or(20).min(model.k1).min(model.k2).max(1);
+    let refinement = (!args.no_zoomout).then_some(Refinement {
+        k0,
+        zoomout: ZoomOutConfig { k_max: k_max.max(k0), step: args.zoomout_step, method: P2pMethod::Standard },
+    });
+    let t = std::time::Instant::now();
+    let (T_21, info) =
+        match_with_model(model, &shape1, &shape2, &MatchOptions { use_subspace: true, refinement })
+            .context("matching with the model failed")?;
+    let t_match = t.elapsed().as_secs_f64();
+
+    stage_message(bar, format!("[{n_stages}/{n_stages}] reverse point map"));
+    let t = std::time::Instant::now();
+    let C = match &info.refined_fmap {
+        Some(C) => C.clone(),
+        None => FunctionalMap::new(info.C_12.clone())?,
+    };
+    let (b1, b2) = (
+        ShapeBasis::from_basis(&shape1.basis, shape1.A.as_ref())?,
+        ShapeBasis::from_basis(&shape2.basis, shape2.A.as_ref())?,
+    );
+    let T_12 = reverse_point_map(&C, &b1, &b2)?;
+    let t_reverse = t.elapsed().as_secs_f64();
+    let mut stages = vec![("init", info.unrefined.clone())];
+    if info.refined_fmap.is_some() {
+        stages.push(("zoomout", T_21.clone()));
+    }
+    let settings = json!({
+        "model": args.model.as_ref().map(|p| p.display().to_string()),
+        "basis_size": model.basis_size,
+        "k1": model.k1,
+        "k2": model.k2,
+        "n_descriptors": model.weights.len(),
+        "subspace_used": info.subspace_used,
+        "subspace_fallback": info.subspace_fallback,
+        "zoomout": refinement.is_some(),
+        "zoomout_k0": refinement.map(|r| r.k0),
+        "zoomout_k_max": refinement.map(|r| r.zoomout.k_max),
+        "zoomout_step": args.zoomout_step,
+        "mass": "lumped",
+        "threads": args.threads,
+    });
+    let total = t_total.elapsed().as_secs_f64();
+    let timings = json!({
+        "prepare": t_prepare,
+        "match": t_match,
+        "reverse_point_map": t_reverse,
+        "pipeline_total": total,
+    });
+    Ok(Outcome {
+        method: "learned model (weighted map, stable subspace, ZoomOut)",
+        C_12: C.into_matrix(),
+        T_21,
+        T_12,
+        stages,
+        settings,
+        timings,
+        energies: json!({}),
+        eigensolver_max_residual: None,
+        total_seconds: total,
+    })
+}
+
+fn evaluate(ev: &Evaluator, outcome: &Outcome) -> Result<Errors> {
+    let mut stages = Vec::new();
+    for (stage, T) in &outcome.stages {
+        stages.push(StageErrors { stage: *stage, summary: ev.summary(T)? });
+    }
+    let final_map = match stages.last() {
+        Some(s) => s.summary.clone(),
+        None => ev.summary(&outcome.T_21)?,
     };
     Ok(Errors {
-        ground_truth_rows: init.rows,
+        ground_truth_rows: final_map.rows,
         ground_truth_rows_total: ev.rows_total,
-        init,
-        icp,
-        zoomout,
+        stages,
         final_map,
     })
 }
@@ -354,7 +604,10 @@ fn temp_dir(out: &Path) -> Result<PathBuf> {
 fn commit_dir(tmp: &Path, out: &Path, force: bool) -> Result<()> {
     if out.exists() {
         if !force {
-            bail!("the output directory {} appeared while matching; pass --force to replace it", out.display());
+            bail!(
+                "the output directory {} appeared while matching; pass --force to replace it",
+                out.display()
+            );
         }
         std::fs::remove_dir_all(out).with_context(|| format!("cannot remove the old {}", out.display()))?;
     }
@@ -377,19 +630,19 @@ fn write_outputs(
     args: &MatchArgs,
     source: &TriMesh,
     target: &TriMesh,
-    result: &MatchResult,
+    outcome: &Outcome,
     errors: Option<Errors>,
     evaluation: f64,
     t_write: std::time::Instant,
 ) -> Result<String> {
     let mut files = Vec::new();
-    write_map(&dir.join("map.txt"), &result.T_21)?;
+    write_map(&dir.join("map.txt"), &outcome.T_21)?;
     files.push("map.txt".to_owned());
-    let T_12 = result.T_12.as_ref().context("the pipeline returned no reverse map")?;
+    let T_12 = &outcome.T_12;
     write_map(&dir.join("map_target_to_source.txt"), T_12)?;
     files.push("map_target_to_source.txt".to_owned());
 
-    let C = result.C_12.C_12();
+    let C = outcome.C_12.as_ref();
     let (k2, k1) = C.shape();
     {
         let path = dir.join("fmap.txt");
@@ -418,8 +671,13 @@ fn write_outputs(
         [("source_colored", source, &source_colors), ("target_colored", target, &target_colors)]
     {
         let data = VertexData { colors: Some(colors), scalars: Vec::new() };
-        opsurf_mesh_io::ply::write(dir.join(format!("{name}.ply")), mesh, PlyEncoding::BinaryLittleEndian, &data)
-            .with_context(|| format!("cannot write {name}.ply"))?;
+        opsurf_mesh_io::ply::write(
+            dir.join(format!("{name}.ply")),
+            mesh,
+            PlyEncoding::BinaryLittleEndian,
+            &data,
+        )
+        .with_context(|| format!("cannot write {name}.ply"))?;
         opsurf_mesh_io::gltf::write_glb(dir.join(format!("{name}.glb")), mesh, Some(colors))
             .with_context(|| format!("cannot write {name}.glb"))?;
         files.push(format!("{name}.ply"));
@@ -431,12 +689,16 @@ fn write_outputs(
         files.extend(error_curves(dir, errors)?);
     }
 
-    let info = &result.info;
-    let t = &info.timings;
     files.push("report.json".to_owned());
+    let mut timings = outcome.timings.clone();
+    if let Some(t) = timings.as_object_mut() {
+        t.insert("evaluation".to_owned(), json!(evaluation));
+        t.insert("writing".to_owned(), json!(t_write.elapsed().as_secs_f64()));
+    }
     let report = Report {
         command: "opsurf match",
         conventions: CONVENTIONS,
+        method: outcome.method,
         shapes: Shapes {
             source: args.source.display().to_string(),
             target: args.target.display().to_string(),
@@ -445,64 +707,10 @@ fn write_outputs(
             shape_1: "target",
             shape_2: "source",
         },
-        settings: Settings {
-            k_basis: result.basis1.k(),
-            k_fit: args.k_fit,
-            k_final: result.C_12.k1(),
-            zoomout: info.zoomout.is_some(),
-            zoomout_step: args.zoomout_step,
-            zoomout_k0: args.zoomout_k0,
-            icp: info.icp.is_some(),
-            descriptors: "WKS (pyFM mesh_WKS sampling, band-sum scaled, A-normalised)".to_owned(),
-            n_descriptors: info.n_descriptors,
-            descriptor_weight: args.descriptor_weight,
-            laplacian_weight: args.laplacian_weight,
-            orientation_weight: args.orientation_weight,
-            fast_zoomout_samples: args.fast_zoomout,
-            mass: "lumped",
-            threads: args.threads,
-        },
-        timings_seconds: Timings {
-            bases: t.bases,
-            descriptors: t.descriptors,
-            fit: t.fit,
-            initial_point_map: t.initial_point_map,
-            icp: t.icp,
-            zoomout: t.zoomout,
-            reverse_point_map: t.reverse_point_map,
-            pipeline_total: t.total,
-            evaluation,
-            writing: t_write.elapsed().as_secs_f64(),
-        },
-        energies: Energies {
-            fit_descriptor: info.fit.descriptor_energy,
-            fit_laplacian: info.fit.laplacian_energy,
-            fit_ridge: info.fit.ridge_energy,
-            initial_nn_energy: info.initial_nn_energy,
-            icp: info.icp.as_ref().map(|i| i.iterations.iter().map(|it| (it.energy, it.change)).collect()).unwrap_or_default(),
-            zoomout: info
-                .zoomout
-                .as_ref()
-                .map(|z| {
-                    z.iterations
-                        .iter()
-                        .map(|it| ZoomOutStep {
-                            k: it.k,
-                            nn_energy: it.nn_energy,
-                            orthogonality_defect: it.orthogonality_defect,
-                            changed_vertices: it.changed_vertices,
-                        })
-                        .collect()
-                })
-                .unwrap_or_default(),
-            final_nn_energy: info
-                .zoomout
-                .as_ref()
-                .map(|z| z.final_energy)
-                .or(info.icp.as_ref().map(|i| i.final_energy))
-                .unwrap_or(info.initial_nn_energy),
-        },
-        eigensolver_max_residual: [info.eigs[0].max_residual, info.eigs[1].max_residual],
+        settings: outcome.settings.clone(),
+        timings_seconds: timings,
+        energies: outcome.energies.clone(),
+        eigensolver_max_residual: outcome.eigensolver_max_residual,
         errors,
         files,
     };
@@ -535,13 +743,18 @@ fn render_pictures(
     };
     let to_rgb = |c: &[[u8; 3]]| -> Vec<Rgb> { c.iter().map(|&c| Rgb(c)).collect() };
     let (sc, tc) = (to_rgb(source_colors), to_rgb(target_colors));
-    let source_image = Scene::new(source, Coloring::PerVertex(&sc)).render(&options).context("cannot render the source")?;
-    let target_image = Scene::new(target, Coloring::PerVertex(&tc)).render(&options).context("cannot render the target")?;
+    let source_image =
+        Scene::new(source, Coloring::PerVertex(&sc)).render(&options).context("cannot render the source")?;
+    let target_image =
+        Scene::new(target, Coloring::PerVertex(&tc)).render(&options).context("cannot render the target")?;
     source_image.save_png(dir.join("source.png")).context("cannot write source.png")?;
     target_image.save_png(dir.join("target.png")).context("cannot write target.png")?;
     let white = Rgb([255, 255, 255]);
     let both = Image::hstack(
-        &[source_image.with_title("SOURCE", 2, white)?, target_image.with_title("TARGET THROUGH THE MAP", 2, white)?],
+        &[
+            source_image.with_title("SOURCE", 2, white)?,
+            target_image.with_title("TARGET THROUGH THE MAP", 2, white)?,
+        ],
         16,
         white,
     )?;
@@ -558,13 +771,7 @@ fn error_curves(dir: &Path, errors: &Errors) -> Result<Vec<String>> {
             e.curve_thresholds.iter().zip(&e.curve_fractions).map(|(&t, &f)| [t, 100.0 * f]).collect(),
         )
     };
-    let mut series = vec![curve("init", &errors.init)];
-    if let Some(e) = &errors.icp {
-        series.push(curve("ICP", e));
-    }
-    if let Some(e) = &errors.zoomout {
-        series.push(curve("ZoomOut", e));
-    }
+    let series = errors.stages.iter().map(|s| curve(s.stage, &s.summary)).collect();
     let plot = Plot {
         title: "cumulative geodesic error".to_owned(),
         x_label: "geodesic error / sqrt(area)".to_owned(),

@@ -37,12 +37,12 @@ use opsurf_mesh_io::TriMesh;
 use opsurf_spectral::descriptors::{WksSampling, wks_auto};
 use opsurf_spectral::{Basis, EigsInfo, EigsOptions, laplacian_basis};
 
+use crate::FpsMetric;
 use crate::nn::nearest_neighbors;
 use crate::{
     Error, FitConfig, FitInfo, FunctionalMap, IcpConfig, IcpInfo, P2pMethod, PointMap, Result, ShapeBasis,
     ZoomOutConfig, ZoomOutInfo, farthest_point_sampling, fit_with_meshes, icp, zoomout, zoomout_sampled,
 };
-use crate::FpsMetric;
 
 /// The stages of [`match_shapes`], in order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -114,10 +114,13 @@ impl<F: FnMut(Event)> Progress for F {
     }
 }
 
-/// Settings of [`match_shapes`]. The defaults follow pyFM 1.3.1's `FunctionalMapping`
-/// (`preprocess(n_descr = 100, descr_type = "WKS")`, `fit(w_descr = 0.1, w_lap = 1e-3)` with
-/// the squared-difference Laplacian mask) and ZoomOut 50 → 100, so that both can be run with
-/// the same settings.
+/// Settings of [`match_shapes`]. The defaults are those of `opsurf match`: pyFM 1.3.1's
+/// `preprocess(n_descr = 100, descr_type = "WKS")` and `fit(w_descr = 0.1, w_lap = 1e-3,
+/// w_dcomm = 1, w_orient = 1)` with the squared-difference Laplacian mask (operator terms on
+/// every 5th descriptor), then fast ZoomOut 50 → 100 in steps of 5 on 500 farthest-point
+/// samples. Descriptors + Laplacian alone (`FitConfig::default()`) give the mirrored map on
+/// left/right-symmetric shapes (TOSCA cat: mean error 0.49); the orientation term fixes it.
+/// [`PipelineConfig::plain`] is the descriptor + Laplacian energy with dense ZoomOut.
 #[derive(Clone, Debug)]
 pub struct PipelineConfig {
     /// Eigenpairs computed per shape (default 100); at least `k_fit`, `descriptor_k` and the
@@ -134,7 +137,7 @@ pub struct PipelineConfig {
     /// Keep every `descriptor_step`-th WKS column (default 1, pyFM's `subsample_step`).
     pub descriptor_step: usize,
     /// The estimation; its `k1 = k2` is the fit size `k_fit` (default 50 × 50, w_d = 0.1,
-    /// w_l = 1e-3).
+    /// w_l = 1e-3, w_dc = 1, w_o = 1 relative and orientation-preserving, operator stride 5).
     pub fit: FitConfig,
     /// ICP after the fit (default `None`: off, as ZoomOut starts from the fit).
     pub icp: Option<IcpConfig>,
@@ -146,8 +149,9 @@ pub struct PipelineConfig {
     pub zoomout_k0: Option<usize>,
     /// Fast ZoomOut (ZoomOut §4.2.2, [`crate::zoomout_sampled`]): iterate on this many
     /// Euclidean farthest-point samples of each shape (from vertex 0) and convert densely only
-    /// at the end (default `None`: dense ZoomOut). ZoomOut uses 100–500 samples; at least
-    /// `k_max` are needed.
+    /// at the end (default `Some(500)`; `None`: dense ZoomOut). ZoomOut uses 100–500 samples;
+    /// at least `k_max` are needed. With at least as many samples as vertices every vertex is
+    /// a sample.
     pub zoomout_samples: Option<usize>,
     /// The conversion of the fitted map to its point map (default standard).
     pub p2p_method: P2pMethod,
@@ -164,14 +168,28 @@ impl Default for PipelineConfig {
             n_descriptors: 100,
             descriptor_k: 100,
             descriptor_step: 1,
-            fit: FitConfig::default(),
+            fit: FitConfig {
+                descriptor_commutativity_weight: 1.0,
+                orientation_weight: 1.0,
+                operator_stride: 5,
+                ..FitConfig::default()
+            },
             icp: None,
             zoomout: Some(ZoomOutConfig { k_max: 100, step: 5, ..ZoomOutConfig::default() }),
             zoomout_k0: None,
-            zoomout_samples: None,
+            zoomout_samples: Some(500),
             p2p_method: P2pMethod::Standard,
             reverse_map: false,
         }
+    }
+}
+
+impl PipelineConfig {
+    /// The descriptor + Laplacian-commutativity energy only (pyFM's `fit(w_dcomm = 0)`, solved
+    /// by the per-row closed form) and dense ZoomOut; otherwise as [`PipelineConfig::default`].
+    #[must_use]
+    pub fn plain() -> Self {
+        Self { fit: FitConfig::default(), zoomout_samples: None, ..Self::default() }
     }
 }
 
@@ -368,7 +386,11 @@ pub fn match_shapes(
 ///
 /// # Errors
 /// [`Error::BasisTooSmall`] when a basis has fewer functions than `C_12` needs.
-pub fn reverse_point_map(C_12: &FunctionalMap, basis1: &ShapeBasis<'_>, basis2: &ShapeBasis<'_>) -> Result<PointMap> {
+pub fn reverse_point_map(
+    C_12: &FunctionalMap,
+    basis1: &ShapeBasis<'_>,
+    basis2: &ShapeBasis<'_>,
+) -> Result<PointMap> {
     let (k2, k1) = (C_12.k2(), C_12.k1());
     let Phi1 = basis1.leading(k1, 1)?;
     let Phi2 = basis2.leading(k2, 2)?;
@@ -417,7 +439,12 @@ fn check_config(config: &PipelineConfig) -> Result<()> {
 /// pyFM's `mesh_WKS(num_E, k = descriptor_k)`, every `descriptor_step`-th column.
 fn descriptors(basis: &Basis, config: &PipelineConfig) -> Result<Mat<f64>> {
     let k = config.descriptor_k;
-    let D = wks_auto(&basis.Lambda[..k], basis.Phi.as_ref().subcols(0, k), config.n_descriptors, WksSampling::PyFm)?;
+    let D = wks_auto(
+        &basis.Lambda[..k],
+        basis.Phi.as_ref().subcols(0, k),
+        config.n_descriptors,
+        WksSampling::PyFm,
+    )?;
     let cols: Vec<usize> = (0..D.ncols()).step_by(config.descriptor_step).collect();
     Ok(Mat::from_fn(D.nrows(), cols.len(), |i, j| D[(i, cols[j])]))
 }

@@ -1,7 +1,9 @@
 //! Supervised descriptor learning (opsurf-learning): `learning_loss_grad/<k>_<p>_<m>`, one
 //! evaluation of the loss and its adjoint gradient over m pairs of k × k maps with p
 //! descriptors, and `learning_train/<k>_<p>_<m>`, a training run (one restart, 50 projected
-//! gradient iterations, no surrogate). Reduced data are synthetic and deterministic
+//! gradient iterations, no surrogate), and `learning_loss_grad_threads/<t>`, the evaluation of
+//! `k30_p64_m8` (the verify sizes) in a rayon pool of t = 1 and 2 threads (the pairs, and the
+//! rows within a pair, run in parallel). Reduced data are synthetic and deterministic
 //! (`P1` pseudo-random, `X` a perturbed signed permutation-free diagonal, `P2 = X P1` plus
 //! noise, Laplacian mask from `λ_i = i`), so no mesh is needed. Quick mode
 //! (`OPSURF_BENCH_QUICK`) runs the smallest case of each.
@@ -71,6 +73,23 @@ fn learning(c: &mut Criterion) {
         };
         group.bench_function(BenchmarkId::from_parameter(format!("k{k}_p{p}_m{m}")), |b| {
             b.iter(|| black_box(train(&data, &config).expect("train").1.final_loss));
+        });
+    }
+    group.finish();
+    let mut group = c.benchmark_group("learning_loss_grad_threads");
+    group.sample_size(10);
+    let data = pairs(30, 64, 8);
+    let w = vec![1.0 / 64.0; 64];
+    let config = WeightedConfig::default();
+    let reference = loss_and_gradient(&data, &w, &config, 0.0).expect("loss");
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
+        // Same result whatever the thread count (fixed-order sums).
+        assert_eq!(pool.install(|| loss_and_gradient(&data, &w, &config, 0.0).expect("loss")), reference);
+        group.bench_function(BenchmarkId::from_parameter(threads), |b| {
+            b.iter(|| {
+                pool.install(|| black_box(loss_and_gradient(&data, &w, &config, 0.0).expect("loss").loss))
+            });
         });
     }
     group.finish();

@@ -7,7 +7,9 @@
 //!   writes `target/bench/<git-rev>.json` and compares with the newest baseline committed under
 //!   `benches/history/`;
 //! * `cargo xtask flow-experiments [--quick]` — the vector-field flow experiments (symmetry
-//!   blending, map improvement) with figures under `target/flow/`.
+//!   blending, map improvement) with figures under `target/flow/`;
+//! * `cargo xtask learning-report` — the learning checks of `verify` alone, with the report and
+//!   figures under `target/learning/`.
 
 mod bench;
 mod checks;
@@ -42,6 +44,8 @@ enum Command {
         #[arg(long)]
         quick: bool,
     },
+    /// The learning group of verify alone, with its report and figures in target/learning.
+    LearningReport,
 }
 
 fn main() {
@@ -50,6 +54,7 @@ fn main() {
         Command::Verify => verify::run(),
         Command::Bench(args) => bench::run(&args),
         Command::FlowExperiments { quick } => checks_flow::experiments(quick),
+        Command::LearningReport => checks_learning::report(),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

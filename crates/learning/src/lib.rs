@@ -38,12 +38,26 @@
 //! optionally ZoomOut in the full basis. [`match_with_model`] does all of it from a saved
 //! [`Model`] ([`model`]: a small JSON file with recipe, sizes, weights and subspace).
 //!
+//! # Matching with a saved model (the API behind `opsurf match --model`)
+//!
+//! 1. [`Model::load`] reads and validates the JSON file (recipe, sizes, weights, subspace);
+//! 2. [`Model::prepare`] computes a mesh's basis and descriptor bank with the model's recipe
+//!    and basis size (both shapes: shape 1 is the reference, the source of functions);
+//! 3. [`match_with_model`] returns `T_21` (each vertex of shape 2 ↦ a vertex of shape 1) and a
+//!    [`MatchInfo`] (the weighted `C_12`, whether the stable subspace was used and why not, the
+//!    map before refinement, the refined functional map). [`MatchOptions::refinement`] set to a
+//!    [`Refinement`] runs ZoomOut in the full basis (`k_max` at most the model's basis size).
+//!
+//! The subspace is used only when shape 1 is the model's reference (vertex count, area and
+//! eigenvalues are compared); otherwise the map is read in the full k1 basis and
+//! [`MatchInfo::subspace_fallback`] says why.
+//!
 //! # Example: learn on one pair, match another
 //!
 //! ```
 //! use opsurf_learning::{
 //!     Correspondences, DescriptorRecipe, LearnConfig, MatchOptions, PairProblem, PreparedShape,
-//!     learn, match_with_model,
+//!     Refinement, learn, match_with_model,
 //! };
 //! use opsurf_mesh_io::generate::{icosphere, perturbed_icosphere};
 //! use opsurf_spectral::EigsOptions;
@@ -68,6 +82,12 @@
 //! let (T_21, match_info) = match_with_model(&model, &r, &s2, &MatchOptions::default())?;
 //! assert_eq!(T_21.n2(), 162);
 //! assert!(match_info.subspace_used);
+//! // The same, refined by ZoomOut from 10 to 24 basis functions.
+//! let zoomout = opsurf_fmap::ZoomOutConfig { k_max: 24, step: 2, ..Default::default() };
+//! let options = MatchOptions { refinement: Some(Refinement { k0: 10, zoomout }), ..MatchOptions::default() };
+//! let (_, refined) = match_with_model(&model, &r, &s2, &options)?;
+//! assert_eq!(refined.refined_fmap.map(|C| C.C_12().nrows()), Some(24));
+//! assert_eq!(refined.unrefined, match_info.unrefined);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
@@ -83,7 +103,13 @@
 //! * On near-isometric pairs (TOSCA cat) the loss `‖C(w) − X‖²` drives the simplex weights onto
 //!   one or two descriptors (the Laplacian term then shapes most of C); `ρ ‖w‖²` spreads them
 //!   but changed the held-out error little in our runs.
-//! * The per-point confidence correlates only weakly (negatively) with the per-point error.
+//! * The per-point confidence `‖Φ_R(x) Y‖² / ‖Φ_R(x)‖²` does not predict the per-point error on
+//!   held-out pairs (`cargo xtask learning-report`, every ground-truth row, error of learned
+//!   weights + subspace): Spearman −0.01 on TOSCA cat, −0.18 on gorilla/human. Scores built from
+//!   the error spectrum (the Rayleigh quotient of `H` at the spectral delta, in full or in Y)
+//!   are not consistently better (+0.21 / −0.18 for the one in Y, where > 0 is right), while
+//!   the mean training error at the same reference point does predict it (+0.51 / +0.40); the
+//!   per-point error itself agrees between two held-out pairs only to +0.36 / +0.30.
 //! * Ground-truth maps from sparse correspondences are fitted by unweighted least squares on the
 //!   corresponded vertices.
 

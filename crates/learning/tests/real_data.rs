@@ -1,19 +1,22 @@
 //! Held-out matching on real data (TOSCA cat, remeshed 5k; needs the shared data, skipped with
 //! a message otherwise): weights learned on cat0–cat{1,2,3} must beat uniform weights on the
 //! held-out poses cat0–cat{6,7}, measured by the mean geodesic error (heat-method distances on
-//! the reference, divided by √area) over every 10th ground-truth row.
+//! the reference through `opsurf_fmap::eval`, divided by √area) over every 10th ground-truth
+//! row.
 //! The larger protocol (both families, ZoomOut, confidence correlation) runs in
 //! `cargo xtask verify`.
 
 #![allow(clippy::unwrap_used)]
 
 use opsurf_fem_operators::{MassKind, mass};
+use opsurf_fmap::eval::{SurfaceDistances, geodesic_errors};
 use opsurf_learning::{
-    Correspondences, DescriptorRecipe, LearnConfig, PairProblem, PreparedShape, TrainConfig, WeightedConfig,
-    learn, point_confidence, reduced_point_map, weighted_fmap,
+    Correspondences, DescriptorRecipe, LearnConfig, MatchOptions, Model, PairProblem, PreparedShape,
+    Refinement, TrainConfig, WeightedConfig, learn, match_with_model, point_confidence, reduced_point_map,
+    weighted_fmap,
 };
 use opsurf_spectral::EigsOptions;
-use opsurf_spectral::geodesic::{HeatGeodesics, HeatOptions};
+use opsurf_spectral::geodesic::HeatOptions;
 use opsurf_test_support::shared_dir;
 
 const BASIS: usize = 40;
@@ -64,9 +67,8 @@ fn learned_weights_beat_uniform_on_held_out_cats() {
     let uniform = vec![1.0 / p as f64; p];
 
     let rows: Vec<usize> = (0..ref_vts.len()).step_by(10).collect();
-    let sources: Vec<usize> = rows.iter().map(|&r| ref_vts[r] as usize).collect();
-    let D = HeatGeodesics::new(&ref_mesh, &HeatOptions::default()).unwrap().distances(&sources).unwrap();
-    let sqrt_area = reference.area.sqrt();
+    let truth: Vec<u32> = rows.iter().map(|&r| ref_vts[r]).collect();
+    let distances = SurfaceDistances::heat(&ref_mesh, &HeatOptions::default()).unwrap();
     let confidence = point_confidence(reference.basis.Phi(), sub.Y.as_ref()).unwrap();
     let (mut err_u, mut err_l, mut err_s, mut conf) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for name in ["cat6", "cat7"] {
@@ -75,9 +77,10 @@ fn learned_weights_beat_uniform_on_held_out_cats() {
         let pair = PairProblem::new(&reference, &s, KF, KF, None).unwrap();
         let eval = |C: &faer::Mat<f64>, Y: Option<faer::MatRef<'_, f64>>, out: &mut Vec<f64>| {
             let T = reduced_point_map(C.as_ref(), reference.basis.Phi(), s.basis.Phi(), Y).unwrap();
-            out.extend(
-                rows.iter().enumerate().map(|(j, &r)| D[(T.T_21()[vts[r] as usize] as usize, j)] / sqrt_area),
-            );
+            let computed: Vec<u32> = rows.iter().map(|&r| T.T_21()[vts[r] as usize]).collect();
+            let errors = geodesic_errors(&computed, &truth, &distances).unwrap();
+            assert!((errors.sqrt_area - reference.area.sqrt()).abs() < 1e-9 * errors.sqrt_area);
+            out.extend(errors.errors);
         };
         eval(&weighted_fmap(&pair, &uniform, &weighted).unwrap(), None, &mut err_u);
         let Cl = weighted_fmap(&pair, &model.weights, &weighted).unwrap();
@@ -97,4 +100,30 @@ fn learned_weights_beat_uniform_on_held_out_cats() {
         .sqrt();
     eprintln!("pearson(confidence, error) = {corr:.3}");
     assert!(ml < mu, "learned {ml} vs uniform {mu}");
+
+    // The saved-model path (what `opsurf match --model` runs): load, prepare, match in the
+    // subspace, refine by ZoomOut; the refinement must reduce the held-out error.
+    let model = Model::from_json(&model.to_json().unwrap()).unwrap();
+    let (m, vts) = load("cat6");
+    let s = model.prepare(&m, &opts).unwrap();
+    let refinement = Refinement {
+        k0: 20,
+        zoomout: opsurf_fmap::ZoomOutConfig {
+            k_max: BASIS,
+            step: 4,
+            ..opsurf_fmap::ZoomOutConfig::default()
+        },
+    };
+    let options = MatchOptions { use_subspace: true, refinement: Some(refinement) };
+    let (T, info) = match_with_model(&model, &reference, &s, &options).unwrap();
+    assert!(info.subspace_used);
+    assert_eq!(info.refined_fmap.as_ref().unwrap().C_12().shape(), (BASIS, BASIS));
+    let map_error = |T: &opsurf_fmap::PointMap| {
+        let computed: Vec<u32> = rows.iter().map(|&r| T.T_21()[vts[r] as usize]).collect();
+        geodesic_errors(&computed, &truth, &distances).unwrap().mean
+    };
+    let (before, after) = (map_error(&info.unrefined), map_error(&T));
+    eprintln!("cat6 with the saved model: {before:.4} before ZoomOut, {after:.4} after");
+    assert!((before - mean(&err_s[..rows.len()])).abs() < 1e-12, "the model reproduces the in-memory map");
+    assert!(after < before, "ZoomOut {after} vs {before}");
 }

@@ -9,7 +9,9 @@
 //! * `cargo xtask fmap-record-pyfm` — evaluates the pyFM maps of the last `bench --peers` run
 //!   with opsurf's evaluator and writes the committed `xtask/peers/fmap_pyfm_results.json`;
 //! * `cargo xtask flow-experiments [--quick]` — the vector-field flow experiments (symmetry
-//!   blending, map improvement) with figures under `target/flow/`.
+//!   blending, map improvement) with figures under `target/flow/`;
+//! * `cargo xtask learning-report` — the learning checks of `verify` alone, with the report and
+//!   figures under `target/learning/`.
 
 mod bench;
 mod checks;
@@ -46,6 +48,8 @@ enum Command {
         #[arg(long)]
         quick: bool,
     },
+    /// The learning group of verify alone, with its report and figures in target/learning.
+    LearningReport,
 }
 
 fn main() {
@@ -55,6 +59,7 @@ fn main() {
         Command::Bench(args) => bench::run(&args),
         Command::FmapRecordPyfm => checks_fmap::record_pyfm(),
         Command::FlowExperiments { quick } => checks_flow::experiments(quick),
+        Command::LearningReport => checks_learning::report(),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -1,32 +1,51 @@
 //! Vector-field flow (thesis ch. 6, spec part 1 §6.7): the experiments of `cargo xtask
 //! flow-experiments` and the small version run by `cargo xtask verify`.
 //!
-//! * **Symmetry blending** (§6.7a): self-maps of the TOSCA hires cat with
+//! * **Symmetry blending** (§6.7a): self-maps of the TOSCA hires cat and michael with
 //!   `C* = ½(C_id + C_sym)`, flowed from the identity and from a perturbed symmetry; geodesic
 //!   errors (heat method, √area-normalised, vertex rounding, sampled rows) to the direct and the
 //!   symmetric ground truth, and the fraction of flipped triangles (orientation class).
-//! * **Map improvement** (§6.7b): cat0 → cat1 (shared connectivity, ground truth = identity),
-//!   from the ground truth moved on cat1 by a random smooth flow, towards the ground-truth
-//!   functional map; geodesic error, Euclidean continuity and triangle flips before and after.
+//! * **Map improvement** (§6.7b) on pairs with shared connectivity (TOSCA hires cat0 → cat1,
+//!   michael11 → michael12, horse-gallop frames; ground truth = identity): from the ground truth
+//!   moved on the target by a random smooth flow, towards the ground-truth functional map and
+//!   towards the functional map of the matching pipeline (`opsurf match`'s `match_shapes`, fast
+//!   ZoomOut on 500 samples), truncated to `k_M × k_N`; geodesic error, Euclidean continuity
+//!   and triangle flips before and after.
+//! * **Remeshed pairs** (§6.7b): TOSCA remeshed 5k cat pairs (independent connectivity,
+//!   `.vts` ground truth) with the same `C*` (the pipeline's fitted map, WKS + Laplacian
+//!   commutativity): its nearest-neighbour conversion, ICP, ZoomOut, and the flow from a
+//!   continuous initial map built from ZoomOut (its precise projection, smoothed by projected
+//!   Laplacian steps, [`opsurf_vector_flow::smooth_map`]); geodesic error (precise maps:
+//!   barycentric interpolation of the distance fields) and continuity (Euclidean on the
+//!   continuous maps; geodesic with heat-method distances, approximate at the scale of an edge,
+//!   on the vertex maps and the vertex rounding).
 //!
-//! Figures go to `target/flow/`.
+//! Figures go to `target/flow/`, the tables to `target/flow/results.json`.
 
 use crate::verify::Check;
 use anyhow::{Context, Result};
 use faer::Mat;
 use opsurf_fem_operators::{MassKind, mass};
-use opsurf_fmap::eval::{SurfaceDistances, geodesic_errors};
-use opsurf_fmap::{FunctionalMap, P2pMethod, ShapeBasis, fmap_to_p2p};
+use opsurf_fmap::eval::{
+    GroundTruth, SurfaceDistances, continuity, geodesic_errors, map_geodesic_errors,
+    precise_map_geodesic_errors,
+};
+use opsurf_fmap::{
+    FunctionalMap, IcpConfig, NoProgress, P2pMethod, PipelineConfig, PointMap, PreciseConfig, ShapeBasis,
+    ZoomOutConfig, fmap_to_p2p, fmap_to_p2p_precise, icp, match_shapes, zoomout,
+};
 use opsurf_mesh_io::TriMesh;
 use opsurf_spectral::geodesic::HeatOptions;
-use opsurf_spectral::{EigsOptions, laplacian_basis};
+use opsurf_spectral::{Basis, EigsOptions, laplacian_basis};
 use opsurf_vector_flow::{
-    AdvectConfig, FieldBasis, FieldBasisConfig, FieldKinds, FlowConfig, FlowInfo, FlowMesh, SurfaceMap,
-    advect_map, map_quality, optimize_flow, smooth_random_coefficients, surface_map_fmap,
+    AdvectConfig, FieldBasis, FieldBasisConfig, FieldKinds, FlowConfig, FlowInfo, FlowMesh, SmoothConfig,
+    SurfaceMap, advect_map, map_quality, optimize_flow, smooth_map, smooth_random_coefficients,
+    surface_map_fmap,
 };
 use opsurf_viz::{
-    Camera, Coloring, Colormap, Image, RenderOptions, Rgb, Scene, position_colors, scalar_colors,
+    Axis, Camera, Coloring, Colormap, Image, RenderOptions, Rgb, Scene, position_colors, scalar_colors,
 };
+use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -43,6 +62,10 @@ pub(crate) struct Sizes {
     pub(crate) iterations: usize,
     /// Rows sampled for geodesic errors.
     pub(crate) n_eval: usize,
+    /// Size of the pipeline's fitted map (k_fit × k_fit).
+    pub(crate) k_fit: usize,
+    /// ZoomOut's final size (and the pipeline's basis size).
+    pub(crate) k_zoomout: usize,
 }
 
 /// One shape with everything the flow needs.
@@ -55,10 +78,18 @@ struct Shape {
 }
 
 impl Shape {
+    fn read(path: &Path) -> Result<TriMesh> {
+        opsurf_mesh_io::read(path).with_context(|| format!("reading {}", path.display()))
+    }
+
     fn load(path: &Path, k: usize) -> Result<Self> {
-        let tri = opsurf_mesh_io::read(path).with_context(|| format!("reading {}", path.display()))?;
-        let mesh = FlowMesh::new(&tri)?;
+        let tri = Self::read(path)?;
         let (basis, _) = laplacian_basis(&tri, k, MassKind::Lumped, &EigsOptions::default())?;
+        Self::with_basis(tri, basis)
+    }
+
+    fn with_basis(tri: TriMesh, basis: Basis) -> Result<Self> {
+        let mesh = FlowMesh::new(&tri)?;
         let A = mass(&tri, MassKind::Lumped);
         Ok(Self { tri, mesh, Phi: basis.Phi, Lambda: basis.Lambda, A })
     }
@@ -67,14 +98,14 @@ impl Shape {
         Ok(ShapeBasis::new(self.Phi.as_ref(), &self.Lambda, self.A.as_ref())?)
     }
 
-    fn fields(&self, sizes: &Sizes, kinds: FieldKinds) -> Result<FieldBasis> {
-        let config = FieldBasisConfig { n_eigen: sizes.n_eigen, kinds, ..FieldBasisConfig::default() };
-        Ok(FieldBasis::new(&self.mesh, self.Phi.as_ref(), &self.Lambda, sizes.k_N, &config)?)
+    fn fields(&self, n_eigen: usize, k_N: usize, kinds: FieldKinds) -> Result<FieldBasis> {
+        let config = FieldBasisConfig { n_eigen, kinds, ..FieldBasisConfig::default() };
+        Ok(FieldBasis::new(&self.mesh, self.Phi.as_ref(), &self.Lambda, k_N, &config)?)
     }
 }
 
-/// Mean geodesic error (√area-normalised, heat method) of the vertex rounding of `map`
-/// against `truth` (target vertices per source vertex), on `n_eval` evenly spaced rows.
+/// Mean geodesic error (√area-normalised) of the vertex rounding of `map` against `truth`
+/// (target vertices per source vertex), on `n_eval` evenly spaced rows.
 fn mean_error(
     map: &SurfaceMap,
     target: &Shape,
@@ -90,34 +121,106 @@ fn mean_error(
     Ok(geodesic_errors(&computed, &want, distances)?.mean)
 }
 
-/// A row of the results table.
+/// A row of the results table. Errors are mean √area-normalised geodesic errors; NaN where
+/// a quantity does not apply.
+#[derive(Clone, Debug, Serialize)]
 struct Row {
-    name: String,
-    error_direct: f64,
+    experiment: String,
+    method: String,
+    /// Error of the map (precise for continuous maps on the remeshed pairs, vertex rounding
+    /// otherwise) to the direct ground truth.
+    error: f64,
+    /// Error of the vertex rounding (remeshed pairs).
+    error_rounded: f64,
+    /// Error to the symmetric ground truth (symmetry blending).
     error_symmetric: f64,
-    flipped: f64,
+    /// Flipped image triangles (smooth-normal test) and the number of source faces.
+    flipped: usize,
+    n_faces: usize,
+    /// Euclidean continuity: mean edge-length ratio and mean |ratio − 1|.
     continuity: f64,
-    energy: (f64, f64),
+    distortion: f64,
+    /// Geodesic continuity (heat-method distances) of the vertex map / rounding: mean ratio and
+    /// mean |ratio − 1| (remeshed pairs).
+    geo_continuity: f64,
+    geo_distortion: f64,
+    energy_before: f64,
+    energy_after: f64,
     iterations: usize,
     seconds: f64,
+}
+
+impl Row {
+    fn new(experiment: &str, method: &str) -> Self {
+        Self {
+            experiment: experiment.to_owned(),
+            method: method.to_owned(),
+            error: f64::NAN,
+            error_rounded: f64::NAN,
+            error_symmetric: f64::NAN,
+            flipped: 0,
+            n_faces: 0,
+            continuity: f64::NAN,
+            distortion: f64::NAN,
+            geo_continuity: f64::NAN,
+            geo_distortion: f64::NAN,
+            energy_before: f64::NAN,
+            energy_after: f64::NAN,
+            iterations: 0,
+            seconds: 0.0,
+        }
+    }
+
+    fn quality(mut self, source: &TriMesh, target: &FlowMesh, map: &SurfaceMap) -> Result<Self> {
+        let q = map_quality(source.positions(), source.faces(), target, map)?;
+        self.flipped = q.flipped_faces;
+        self.n_faces = q.n_faces;
+        self.continuity = q.continuity;
+        self.distortion = q.mean_distortion;
+        Ok(self)
+    }
+
+    fn flow(mut self, info: &FlowInfo, seconds: f64) -> Self {
+        self.energy_before = info.initial_energy;
+        self.energy_after = info.final_energy;
+        self.iterations = info.iterations.len();
+        self.seconds = seconds;
+        self
+    }
 }
 
 fn print_rows(title: &str, rows: &[Row]) {
     eprintln!("\n{title}");
     eprintln!(
-        "{:<44} {:>10} {:>10} {:>9} {:>10} {:>22} {:>5} {:>8}",
-        "method", "err direct", "err sym", "flipped", "continuity", "energy before→after", "iters", "seconds"
+        "{:<40} {:>8} {:>8} {:>8} {:>14} {:>7} {:>7} {:>7} {:>7} {:>21} {:>4} {:>7}",
+        "method",
+        "err",
+        "err rnd",
+        "err sym",
+        "flipped",
+        "cont",
+        "dist",
+        "g-cont",
+        "g-dist",
+        "energy before→after",
+        "it",
+        "s"
     );
     for r in rows {
         eprintln!(
-            "{:<44} {:>10.4} {:>10.4} {:>8.2}% {:>10.4} {:>10.4} → {:>9.4} {:>5} {:>8.2}",
-            r.name,
-            r.error_direct,
+            "{:<40} {:>8.4} {:>8.4} {:>8.4} {:>6} ({:>5.2}%) {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>9.4} → {:>9.4} {:>4} {:>7.1}",
+            r.method,
+            r.error,
+            r.error_rounded,
             r.error_symmetric,
-            100.0 * r.flipped,
+            r.flipped,
+            100.0 * r.flipped as f64 / r.n_faces.max(1) as f64,
             r.continuity,
-            r.energy.0,
-            r.energy.1,
+            r.distortion,
+            r.geo_continuity,
+            r.geo_distortion,
+            r.energy_before,
+            r.energy_after,
             r.iterations,
             r.seconds
         );
@@ -130,20 +233,40 @@ fn out_dir() -> Result<PathBuf> {
     Ok(dir)
 }
 
-fn render_colors(tri: &TriMesh, colors: &[Rgb], title: &str) -> Result<Image> {
+fn render_colors(tri: &TriMesh, colors: &[Rgb], title: &str, up: Axis) -> Result<Image> {
     let options = RenderOptions {
         width: 420,
         height: 420,
-        camera: Camera { up: opsurf_viz::Axis::Z, azimuth_deg: 60.0, elevation_deg: 20.0 },
+        camera: Camera { up, azimuth_deg: 60.0, elevation_deg: 20.0 },
         ..RenderOptions::default()
     };
     let image = Scene::new(tri, Coloring::PerVertex(colors)).render(&options)?;
     Ok(image.with_title(title, 2, Rgb::WHITE)?)
 }
 
+fn save_panels(panels: &[Image], name: &str) -> Result<()> {
+    let path = out_dir()?.join(name);
+    Image::hstack(panels, 8, Rgb::WHITE)?.save_png(&path)?;
+    eprintln!("wrote {}", path.display());
+    Ok(())
+}
+
 /// The colour a source vertex gets from the target's position colouring, pulled back by `map`.
 fn pulled_back_colors(map: &SurfaceMap, target: &Shape) -> Vec<Rgb> {
-    position_colors(&map.positions(&target.mesh))
+    let (lo, hi) = opsurf_viz::bounds(target.tri.positions());
+    let normalised: Vec<[f64; 3]> = map
+        .positions(&target.mesh)
+        .iter()
+        .map(|p| std::array::from_fn(|d| (p[d] - lo[d]) / (hi[d] - lo[d]).max(f64::MIN_POSITIVE)))
+        .collect();
+    // position_colors normalises by the bounding box of its input: add the corners of the
+    // target's box so that every map is coloured on the same scale.
+    let mut with_box = normalised;
+    with_box.push([0.0; 3]);
+    with_box.push([1.0; 3]);
+    let mut colors = position_colors(&with_box);
+    colors.truncate(map.len());
+    colors
 }
 
 fn run_flow(
@@ -187,51 +310,38 @@ fn symmetry_blending(
         let C = surface_map_fmap(m, &shape.mesh, &b, &b, sizes.k_M, sizes.k_N)?;
         Ok((C.C_12() - C_star.C_12()).norm_l2().powi(2))
     };
-    let row = |name: &str, m: &SurfaceMap, e: (f64, f64), iterations: usize, seconds: f64| -> Result<Row> {
-        let q = map_quality(shape.tri.positions(), shape.tri.faces(), &shape.mesh, m)?;
-        Ok(Row {
-            name: format!("{class}: {name}"),
-            error_direct: mean_error(m, &shape, &identity, &distances, sizes.n_eval)?,
-            error_symmetric: mean_error(m, &shape, &sym, &distances, sizes.n_eval)?,
-            flipped: q.flipped_faces as f64 / q.n_faces as f64,
-            continuity: q.continuity,
-            energy: e,
-            iterations,
-            seconds,
-        })
+    let experiment = format!("symmetry blending {file}");
+    let row = |name: &str, m: &SurfaceMap| -> Result<Row> {
+        let mut r = Row::new(&experiment, name).quality(&shape.tri, &shape.mesh, m)?;
+        r.error = mean_error(m, &shape, &identity, &distances, sizes.n_eval)?;
+        r.error_symmetric = mean_error(m, &shape, &sym, &distances, sizes.n_eval)?;
+        let e = energy(m)?;
+        (r.energy_before, r.energy_after) = (e, e);
+        Ok(r)
     };
     let mut rows = Vec::new();
+    rows.push(row("identity", &id_map)?);
+    rows.push(row("ground-truth symmetry", &sym_map)?);
     // Nearest-neighbour conversion of the blend (square part, shape 1 = shape 2).
     let square = C_star.truncated(sizes.k_N, sizes.k_N)?;
     let nn = fmap_to_p2p(&square, &b, &b, P2pMethod::Standard)?;
     let nn_map = SurfaceMap::from_vertices(nn.T_21(), &shape.mesh)?;
-    let e_nn = energy(&nn_map)?;
-    rows.push(row("NN conversion of C*", &nn_map, (e_nn, e_nn), 0, 0.0)?);
-    let rotated = shape.fields(sizes, FieldKinds::RotatedGradients)?;
-    let both = shape.fields(sizes, FieldKinds::Both)?;
+    rows.push(row("NN conversion of C*", &nn_map)?);
+    let rotated = shape.fields(sizes.n_eigen, sizes.k_N, FieldKinds::RotatedGradients)?;
+    let both = shape.fields(sizes.n_eigen, sizes.k_N, FieldKinds::Both)?;
     let (from_id, info, secs) =
         run_flow("from identity", &shape, &shape, &rotated, &C_star, &id_map, sizes.iterations)?;
-    rows.push(row(
-        "flow J∇ from identity",
-        &from_id,
-        (info.initial_energy, info.final_energy),
-        info.iterations.len(),
-        secs,
-    )?);
+    rows.push(row("flow J∇ from identity", &from_id)?.flow(&info, secs));
+    let (from_id_both, info, secs) =
+        run_flow("from identity (∇ and J∇)", &shape, &shape, &both, &C_star, &id_map, sizes.iterations)?;
+    rows.push(row("flow ∇+J∇ from identity", &from_id_both)?.flow(&info, secs));
     let v0 = smooth_random_coefficients(&both, 0.02, 11);
     let field = both.field(&shape.mesh, &v0)?;
     let (perturbed, _) = advect_map(&shape.mesh, &field, &sym_map, 1.0, &AdvectConfig::default())?;
-    let e_p = energy(&perturbed)?;
-    rows.push(row("perturbed symmetry (start)", &perturbed, (e_p, e_p), 0, 0.0)?);
+    rows.push(row("perturbed symmetry (start)", &perturbed)?);
     let (from_sym, info, secs) =
         run_flow("from perturbed symmetry", &shape, &shape, &rotated, &C_star, &perturbed, sizes.iterations)?;
-    rows.push(row(
-        "flow J∇ from perturbed symmetry",
-        &from_sym,
-        (info.initial_energy, info.final_energy),
-        info.iterations.len(),
-        secs,
-    )?);
+    rows.push(row("flow J∇ from perturbed symmetry", &from_sym)?.flow(&info, secs));
     let (from_sym_both, info, secs) = run_flow(
         "from perturbed symmetry (∇ and J∇)",
         &shape,
@@ -241,72 +351,112 @@ fn symmetry_blending(
         &perturbed,
         sizes.iterations,
     )?;
-    rows.push(row(
-        "flow ∇+J∇ from perturbed symmetry",
-        &from_sym_both,
-        (info.initial_energy, info.final_energy),
-        info.iterations.len(),
-        secs,
-    )?);
+    rows.push(row("flow ∇+J∇ from perturbed symmetry", &from_sym_both)?.flow(&info, secs));
     if figures {
+        let up = Axis::Z;
         let panels = [
-            render_colors(&shape.tri, &position_colors(shape.tri.positions()), "identity")?,
-            render_colors(&shape.tri, &pulled_back_colors(&nn_map, &shape), "NN of C*")?,
-            render_colors(&shape.tri, &pulled_back_colors(&from_id, &shape), "flow from id")?,
-            render_colors(&shape.tri, &pulled_back_colors(&perturbed, &shape), "perturbed sym")?,
-            render_colors(&shape.tri, &pulled_back_colors(&from_sym, &shape), "flow from sym")?,
+            render_colors(&shape.tri, &pulled_back_colors(&id_map, &shape), "identity", up)?,
+            render_colors(&shape.tri, &pulled_back_colors(&nn_map, &shape), "NN of C*", up)?,
+            render_colors(&shape.tri, &pulled_back_colors(&from_id, &shape), "flow from id", up)?,
+            render_colors(&shape.tri, &pulled_back_colors(&perturbed, &shape), "perturbed sym", up)?,
+            render_colors(&shape.tri, &pulled_back_colors(&from_sym, &shape), "flow from sym", up)?,
         ];
-        let path = out_dir()?.join(format!("symmetry_{class}.png"));
-        Image::hstack(&panels, 8, Rgb::WHITE)?.save_png(&path)?;
-        eprintln!("wrote {}", path.display());
+        save_panels(&panels, &format!("symmetry_{file}.png"))?;
     }
     Ok(rows)
 }
 
-/// §6.7b on cat0 → cat1: returns the rows (start, flow) and writes a figure.
-fn map_improvement(shared: &Path, sizes: &Sizes, amplitude: f64, figures: bool) -> Result<Vec<Row>> {
-    let hires = shared.join("data/tosca/hires");
-    let source = Shape::load(&hires.join("cat0.off"), sizes.k_M)?;
-    let target = Shape::load(&hires.join("cat1.off"), sizes.k_M)?;
+/// A pair with shared connectivity (ground truth = identity).
+struct SharedPair<'a> {
+    name: &'a str,
+    source: PathBuf,
+    target: PathBuf,
+    up: Axis,
+}
+
+/// The functional map of the matching pipeline (`opsurf match` with fast ZoomOut) between
+/// `source` (shape 2) and `target` (shape 1): `C_12` (k_source × k_target) and both bases.
+fn pipeline_map(
+    source: &TriMesh,
+    target: &TriMesh,
+    sizes: &Sizes,
+    samples: Option<usize>,
+) -> Result<(FunctionalMap, PointMap, Basis, Basis, FunctionalMap, PointMap)> {
+    let config = PipelineConfig {
+        k_basis: sizes.k_zoomout,
+        descriptor_k: sizes.k_zoomout,
+        fit: opsurf_fmap::FitConfig { k1: sizes.k_fit, k2: sizes.k_fit, ..opsurf_fmap::FitConfig::default() },
+        zoomout: Some(ZoomOutConfig { k_max: sizes.k_zoomout, step: 5, ..ZoomOutConfig::default() }),
+        zoomout_samples: samples,
+        ..PipelineConfig::default()
+    };
+    let r = match_shapes(target, source, &config, &mut NoProgress)?;
+    Ok((r.C_12, r.T_21, r.basis1, r.basis2, r.C_12_fit, r.T_21_fit))
+}
+
+/// §6.7b on a pair with shared connectivity: returns the rows and writes a figure.
+fn map_improvement(
+    pair: &SharedPair<'_>,
+    sizes: &Sizes,
+    amplitude: f64,
+    with_pipeline: bool,
+    figures: bool,
+) -> Result<Vec<Row>> {
+    let (source_tri, target_tri) = (Shape::read(&pair.source)?, Shape::read(&pair.target)?);
+    let t0 = Instant::now();
+    let (source, target, matched) = if with_pipeline {
+        let (C, T, basis_t, basis_s, _, _) = pipeline_map(&source_tri, &target_tri, sizes, Some(500))?;
+        let seconds = t0.elapsed().as_secs_f64();
+        (
+            Shape::with_basis(source_tri, basis_s)?,
+            Shape::with_basis(target_tri, basis_t)?,
+            Some((C, T, seconds)),
+        )
+    } else {
+        let (bs, _) = laplacian_basis(&source_tri, sizes.k_M, MassKind::Lumped, &EigsOptions::default())?;
+        let (bt, _) = laplacian_basis(&target_tri, sizes.k_M, MassKind::Lumped, &EigsOptions::default())?;
+        (Shape::with_basis(source_tri, bs)?, Shape::with_basis(target_tri, bt)?, None)
+    };
     let n = source.tri.n_vertices();
     let truth: Vec<u32> = (0..n as u32).collect();
     let distances = SurfaceDistances::heat(&target.tri, &HeatOptions::default())?;
     let (bs, bt) = (source.basis()?, target.basis()?);
     let gt = SurfaceMap::from_vertices(&truth, &target.mesh)?;
-    let C_star = surface_map_fmap(&gt, &target.mesh, &bs, &bt, sizes.k_M, sizes.k_N)?;
-    let both = target.fields(sizes, FieldKinds::Both)?;
-    let v0 = smooth_random_coefficients(&both, amplitude, 5);
-    let field = both.field(&target.mesh, &v0)?;
+    let C_gt = surface_map_fmap(&gt, &target.mesh, &bs, &bt, sizes.k_M, sizes.k_N)?;
+    let both = target.fields(sizes.n_eigen, sizes.k_N, FieldKinds::Both)?;
+    let rotated = target.fields(sizes.n_eigen, sizes.k_N, FieldKinds::RotatedGradients)?;
+    // The perturbation is a divergence-free flow (rotated gradients): its trajectories never
+    // merge, so the start is as free of flips as the ground truth.
+    let v0 = smooth_random_coefficients(&rotated, amplitude, 5);
+    let field = rotated.field(&target.mesh, &v0)?;
     let (start, _) = advect_map(&target.mesh, &field, &gt, 1.0, &AdvectConfig::default())?;
-    let energy = |m: &SurfaceMap| -> Result<f64> {
-        let C = surface_map_fmap(m, &target.mesh, &bs, &bt, sizes.k_M, sizes.k_N)?;
-        Ok((C.C_12() - C_star.C_12()).norm_l2().powi(2))
+    let row = |name: &str, m: &SurfaceMap| -> Result<Row> {
+        let mut r = Row::new(pair.name, name).quality(&source.tri, &target.mesh, m)?;
+        r.error = mean_error(m, &target, &truth, &distances, sizes.n_eval)?;
+        Ok(r)
     };
-    let row = |name: &str, m: &SurfaceMap, e: (f64, f64), iterations: usize, seconds: f64| -> Result<Row> {
-        let q = map_quality(source.tri.positions(), source.tri.faces(), &target.mesh, m)?;
-        Ok(Row {
-            name: format!("cat0→cat1: {name}"),
-            error_direct: mean_error(m, &target, &truth, &distances, sizes.n_eval)?,
-            error_symmetric: f64::NAN,
-            flipped: q.flipped_faces as f64 / q.n_faces as f64,
-            continuity: q.continuity,
-            energy: e,
-            iterations,
-            seconds,
-        })
-    };
-    let e0 = energy(&start)?;
-    let mut rows = vec![row("perturbed ground truth (start)", &start, (e0, e0), 0, 0.0)?];
-    rows.push(row("ground truth (reference)", &gt, (0.0, 0.0), 0, 0.0)?);
-    let (out, info, secs) =
-        run_flow("cat0→cat1", &source, &target, &both, &C_star, &start, sizes.iterations)?;
-    rows.push(row(
-        "flow ∇+J∇ towards C_gt",
-        &out,
-        (info.initial_energy, info.final_energy),
-        info.iterations.len(),
-        secs,
-    )?);
+    let mut rows =
+        vec![row("perturbed ground truth (start)", &start)?, row("ground truth (reference)", &gt)?];
+    let (out_gt, info, secs) = run_flow(pair.name, &source, &target, &both, &C_gt, &start, sizes.iterations)?;
+    rows.push(row("flow ∇+J∇ towards C_gt", &out_gt)?.flow(&info, secs));
+    let (out_gt_rot, info, secs) =
+        run_flow(pair.name, &source, &target, &rotated, &C_gt, &start, sizes.iterations)?;
+    rows.push(row("flow J∇ towards C_gt", &out_gt_rot)?.flow(&info, secs));
+    let mut out_match = None;
+    if let Some((C, T, seconds)) = &matched {
+        let nn = SurfaceMap::from_vertices(T.T_21(), &target.mesh)?;
+        let mut r = row(&format!("pipeline point map (k = {})", C.k1()), &nn)?;
+        r.seconds = *seconds;
+        rows.push(r);
+        let C_star = C.truncated(sizes.k_M, sizes.k_N)?;
+        let (out, info, secs) =
+            run_flow(pair.name, &source, &target, &both, &C_star, &start, sizes.iterations)?;
+        rows.push(row("flow ∇+J∇ towards C_match", &out)?.flow(&info, secs));
+        let (out_rot, info, secs) =
+            run_flow(pair.name, &source, &target, &rotated, &C_star, &start, sizes.iterations)?;
+        rows.push(row("flow J∇ towards C_match", &out_rot)?.flow(&info, secs));
+        out_match = Some(out_rot);
+    }
     if figures {
         let gt_pos = gt.positions(&target.mesh);
         let err = |m: &SurfaceMap| -> Vec<f64> {
@@ -316,64 +466,263 @@ fn map_improvement(shared: &Path, sizes: &Sizes, amplitude: f64, figures: bool) 
                 .map(|(p, q)| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt())
                 .collect()
         };
-        let (e_start, e_out) = (err(&start), err(&out));
+        let e_start = err(&start);
         let hi = e_start.iter().fold(0.0f64, |a, &b| a.max(b));
-        let c0 = scalar_colors(&e_start, Colormap::Viridis, Some((0.0, hi)))?;
-        let c1 = scalar_colors(&e_out, Colormap::Viridis, Some((0.0, hi)))?;
-        let panels = [
-            render_colors(&source.tri, &c0, "error before")?,
-            render_colors(&source.tri, &c1, "error after")?,
-            render_colors(&source.tri, &pulled_back_colors(&start, &target), "colours before")?,
-            render_colors(&source.tri, &pulled_back_colors(&out, &target), "colours after")?,
+        let colors = |m: &SurfaceMap| scalar_colors(&err(m), Colormap::Viridis, Some((0.0, hi)));
+        let up = pair.up;
+        let mut panels = vec![
+            render_colors(&source.tri, &colors(&start)?, "error before", up)?,
+            render_colors(&source.tri, &colors(&out_gt)?, "after (C_gt)", up)?,
         ];
-        let path = out_dir()?.join("improvement_cat0_cat1.png");
-        Image::hstack(&panels, 8, Rgb::WHITE)?.save_png(&path)?;
-        eprintln!("wrote {}", path.display());
+        if let Some(out) = &out_match {
+            panels.push(render_colors(&source.tri, &colors(out)?, "after J (C_match)", up)?);
+        }
+        panels.push(render_colors(&source.tri, &pulled_back_colors(&start, &target), "colours before", up)?);
+        let last = out_match.as_ref().unwrap_or(&out_gt);
+        panels.push(render_colors(&source.tri, &pulled_back_colors(last, &target), "colours after", up)?);
+        save_panels(&panels, &format!("improvement_{}.png", pair.name.replace(['→', ' '], "_")))?;
     }
     Ok(rows)
 }
 
-/// `cargo xtask flow-experiments`: both experiments at full size, with figures.
+/// §6.7b on a remeshed pair: NN, ICP, ZoomOut and the flow for the same C*.
+fn remeshed_comparison(
+    shared: &Path,
+    from: &str,
+    to: &str,
+    sizes: &Sizes,
+    figures: bool,
+) -> Result<Vec<Row>> {
+    let dir = shared.join("data/tosca/remeshed_5k");
+    let (source_tri, target_tri) =
+        (Shape::read(&dir.join(format!("{from}.off")))?, Shape::read(&dir.join(format!("{to}.off")))?);
+    let (ns, nt) = (source_tri.n_vertices(), target_tri.n_vertices());
+    let experiment = format!("remeshed {from}→{to}");
+    let t0 = Instant::now();
+    let config = PipelineConfig {
+        k_basis: sizes.k_zoomout,
+        descriptor_k: sizes.k_zoomout,
+        // WKS + Laplacian commutativity + the orientation term (relative weight 0.1, as
+        // BCICP): without it the fitted map of these symmetric cats is left–right flipped.
+        fit: opsurf_fmap::FitConfig {
+            k1: sizes.k_fit,
+            k2: sizes.k_fit,
+            orientation_weight: 0.1,
+            ..opsurf_fmap::FitConfig::default()
+        },
+        zoomout: None,
+        ..PipelineConfig::default()
+    };
+    let r = match_shapes(&target_tri, &source_tri, &config, &mut NoProgress)?;
+    let fit_seconds = t0.elapsed().as_secs_f64();
+    let source = Shape::with_basis(source_tri, r.basis2)?;
+    let target = Shape::with_basis(target_tri, r.basis1)?;
+    let (bs, bt) = (source.basis()?, target.basis()?);
+    let C_star = r.C_12_fit;
+    let corres = dir.join("corres");
+    // Every 5th of the 5000 ground-truth rows (the evaluation dominates the run time).
+    let read = |name: &str| -> Result<Vec<u32>> {
+        let v = opsurf_mesh_io::corres::read_vts(corres.join(format!("{name}.vts")))?;
+        Ok(v.into_iter().step_by(5).collect())
+    };
+    let gt = GroundTruth::new(read(from)?, read(to)?, ns, nt)?;
+    let heat = SurfaceDistances::heat(&target.tri, &HeatOptions::default())?;
+    // Rows for vertex maps and continuous maps.
+    let vertex_row = |name: &str, T: &PointMap, seconds: f64| -> Result<Row> {
+        let map = SurfaceMap::from_vertices(T.T_21(), &target.mesh)?;
+        let mut row = Row::new(&experiment, name).quality(&source.tri, &target.mesh, &map)?;
+        row.error = map_geodesic_errors(T, &gt, &heat, None)?.mean;
+        row.error_rounded = row.error;
+        let c = continuity(T, &source.tri, &heat)?;
+        (row.geo_continuity, row.geo_distortion) = (c.mean_ratio, c.mean_distortion);
+        row.seconds = seconds;
+        Ok(row)
+    };
+    let surface_row = |name: &str, map: &SurfaceMap| -> Result<Row> {
+        let mut row = Row::new(&experiment, name).quality(&source.tri, &target.mesh, map)?;
+        row.error = precise_map_geodesic_errors(&map.to_precise(&target.mesh)?, &gt, &heat)?.mean;
+        let T = map.to_point_map(&target.mesh)?;
+        row.error_rounded = map_geodesic_errors(&T, &gt, &heat, None)?.mean;
+        let c = continuity(&T, &source.tri, &heat)?;
+        (row.geo_continuity, row.geo_distortion) = (c.mean_ratio, c.mean_distortion);
+        Ok(row)
+    };
+    let mut rows =
+        vec![vertex_row(&format!("NN of C* (fit {0}×{0})", sizes.k_fit), &r.T_21_fit, fit_seconds)?];
+    let t = Instant::now();
+    let (_, T_icp, _) = icp(&C_star, &bt, &bs, &IcpConfig::default())?;
+    rows.push(vertex_row("ICP", &T_icp, t.elapsed().as_secs_f64())?);
+    let t = Instant::now();
+    let zo = ZoomOutConfig { k_max: sizes.k_zoomout, step: 5, ..ZoomOutConfig::default() };
+    let (C_zo, T_zo, _) = zoomout(&C_star, &bt, &bs, &zo)?;
+    rows.push(vertex_row(&format!("ZoomOut → {}", sizes.k_zoomout), &T_zo, t.elapsed().as_secs_f64())?);
+    // The continuous initial map: ZoomOut's precise projection, smoothed.
+    let t = Instant::now();
+    let (precise, _) = fmap_to_p2p_precise(&C_zo, &bt, &bs, &target.tri, &PreciseConfig::default())?;
+    let projected = SurfaceMap::from_precise(&precise, &target.mesh)?;
+    let mut row = surface_row("ZoomOut precise", &projected)?;
+    row.seconds = t.elapsed().as_secs_f64();
+    rows.push(row);
+    let t = Instant::now();
+    let init = smooth_map(&projected, source.tri.faces(), &target.mesh, &SmoothConfig::default())?;
+    let mut row = surface_row("ZoomOut precise + smoothing (flow init)", &init)?;
+    row.seconds = t.elapsed().as_secs_f64();
+    rows.push(row);
+    let both = target.fields(sizes.n_eigen, sizes.k_N, FieldKinds::Both)?;
+    let k_M = sizes.k_M.min(sizes.k_fit);
+    let k_N = sizes.k_N.min(k_M);
+    let C_fit = C_star.truncated(k_M, k_N)?;
+    let fields_fit = target.fields(sizes.n_eigen.min(k_N - 1), k_N, FieldKinds::Both)?;
+    let (out_fit, info, secs) =
+        run_flow(&experiment, &source, &target, &fields_fit, &C_fit, &init, sizes.iterations)?;
+    rows.push(surface_row(&format!("flow towards C* ({k_M}×{k_N})"), &out_fit)?.flow(&info, secs));
+    let C_zo_t = C_zo.truncated(sizes.k_M, sizes.k_N)?;
+    let (out_zo, info, secs) =
+        run_flow(&experiment, &source, &target, &both, &C_zo_t, &init, sizes.iterations)?;
+    rows.push(
+        surface_row(&format!("flow towards C_zoomout ({}×{})", sizes.k_M, sizes.k_N), &out_zo)?
+            .flow(&info, secs),
+    );
+    if figures {
+        let up = Axis::Z;
+        let nn = SurfaceMap::from_vertices(r.T_21_fit.T_21(), &target.mesh)?;
+        let zo_map = SurfaceMap::from_vertices(T_zo.T_21(), &target.mesh)?;
+        let panels = [
+            render_colors(&target.tri, &position_colors_boxed(&target), &format!("target {to}"), up)?,
+            render_colors(&source.tri, &pulled_back_colors(&nn, &target), "NN of C*", up)?,
+            render_colors(&source.tri, &pulled_back_colors(&zo_map, &target), "ZoomOut", up)?,
+            render_colors(&source.tri, &pulled_back_colors(&init, &target), "flow init", up)?,
+            render_colors(&source.tri, &pulled_back_colors(&out_zo, &target), "flow", up)?,
+        ];
+        save_panels(&panels, &format!("remeshed_{from}_{to}.png"))?;
+    }
+    Ok(rows)
+}
+
+/// The target's own colouring, on the same scale as [`pulled_back_colors`].
+fn position_colors_boxed(target: &Shape) -> Vec<Rgb> {
+    let id = SurfaceMap::identity(&target.mesh).map(|m| pulled_back_colors(&m, target));
+    id.unwrap_or_else(|_| position_colors(target.tri.positions()))
+}
+
+/// `cargo xtask flow-experiments`: every experiment, with figures and `results.json`.
 pub(crate) fn experiments(quick: bool) -> Result<()> {
     let shared = crate::shared::shared_dir()
         .context("the shared data directory was not found (set OPSURF_SHARED or place it at ../shared)")?;
     let sizes = if quick {
-        Sizes { k_M: 30, k_N: 15, n_eigen: 8, iterations: 5, n_eval: 200 }
+        Sizes { k_M: 30, k_N: 15, n_eigen: 8, iterations: 5, n_eval: 200, k_fit: 30, k_zoomout: 60 }
     } else {
-        Sizes { k_M: 60, k_N: 30, n_eigen: 15, iterations: 20, n_eval: 1000 }
+        Sizes { k_M: 60, k_N: 30, n_eigen: 15, iterations: 20, n_eval: 1000, k_fit: 50, k_zoomout: 100 }
     };
     eprintln!("sizes: {sizes:?}");
-    let rows = symmetry_blending(&shared, "cat", "cat0", &sizes, true)?;
-    print_rows("symmetry blending (§6.7a), C* = ½(C_id + C_sym), errors ×1 (√area-normalised)", &rows);
-    let rows = map_improvement(&shared, &sizes, 0.05, true)?;
-    print_rows("map improvement (§6.7b), cat0 → cat1, C* = C_gt", &rows);
+    let only = std::env::var("OPSURF_FLOW_ONLY").unwrap_or_default();
+    let wanted = |name: &str| only.is_empty() || only.split(',').any(|w| name.contains(w));
+    let mut all = Vec::new();
+    let mut record = |title: &str, rows: Vec<Row>| -> Result<()> {
+        print_rows(title, &rows);
+        all.extend(rows);
+        let path = out_dir()?.join("results.json");
+        std::fs::write(&path, serde_json::to_string_pretty(&all)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+        Ok(())
+    };
+    let hires = shared.join("data/tosca/hires");
+    let gallop = shared.join("data/sequences/horse_gallop");
+    let mut pairs = vec![
+        SharedPair {
+            name: "cat0→cat1",
+            source: hires.join("cat0.off"),
+            target: hires.join("cat1.off"),
+            up: Axis::Z,
+        },
+        SharedPair {
+            name: "horse gallop 1→10",
+            source: gallop.join("horse-gallop-0001.obj"),
+            target: gallop.join("horse-gallop-0010.obj"),
+            up: Axis::Y,
+        },
+    ];
     if !quick {
-        let rows = symmetry_blending(&shared, "michael", "michael11", &sizes, true)?;
-        print_rows("symmetry blending (§6.7a), michael11", &rows);
+        pairs.push(SharedPair {
+            name: "michael11→michael12",
+            source: hires.join("michael11.off"),
+            target: hires.join("michael12.off"),
+            up: Axis::Z,
+        });
+    }
+    for pair in &pairs {
+        if wanted(pair.name) {
+            let t = Instant::now();
+            let rows = map_improvement(pair, &sizes, 0.05, true, true)?;
+            record(
+                &format!("map improvement (§6.7b), {} ({:.0} s)", pair.name, t.elapsed().as_secs_f64()),
+                rows,
+            )?;
+        }
+    }
+    let remeshed: &[(&str, &str)] =
+        if quick { &[("cat0", "cat1")] } else { &[("cat0", "cat1"), ("cat0", "cat2"), ("cat0", "cat3")] };
+    for &(from, to) in remeshed {
+        if wanted(&format!("remeshed {from}→{to}")) {
+            let t = Instant::now();
+            let rows = remeshed_comparison(&shared, from, to, &sizes, true)?;
+            record(
+                &format!("remeshed comparison (§6.7b), {from} → {to} ({:.0} s)", t.elapsed().as_secs_f64()),
+                rows,
+            )?;
+        }
+    }
+    let classes: &[(&str, &str)] =
+        if quick { &[("cat", "cat0")] } else { &[("cat", "cat0"), ("michael", "michael11")] };
+    for &(class, file) in classes {
+        if wanted(&format!("symmetry {file}")) {
+            let t = Instant::now();
+            let rows = symmetry_blending(&shared, class, file, &sizes, true)?;
+            record(
+                &format!(
+                    "symmetry blending (§6.7a), {file}, C* = ½(C_id + C_sym) ({:.0} s)",
+                    t.elapsed().as_secs_f64()
+                ),
+                rows,
+            )?;
+        }
     }
     Ok(())
 }
 
-/// The verify group: a small map improvement on cat0 → cat1.
+/// The verify group: a small map improvement on cat0 → cat1 towards the ground-truth map.
 pub(crate) fn flow_checks(shared: &Path, checks: &mut Vec<Check>) {
-    let sizes = Sizes { k_M: 30, k_N: 15, n_eigen: 8, iterations: 6, n_eval: 200 };
-    match map_improvement(shared, &sizes, 0.05, false) {
+    let sizes = Sizes { k_M: 30, k_N: 15, n_eigen: 8, iterations: 6, n_eval: 200, k_fit: 30, k_zoomout: 30 };
+    let hires = shared.join("data/tosca/hires");
+    let pair = SharedPair {
+        name: "cat0→cat1",
+        source: hires.join("cat0.off"),
+        target: hires.join("cat1.off"),
+        up: Axis::Z,
+    };
+    match map_improvement(&pair, &sizes, 0.05, false, false) {
         Ok(rows) => {
             let (before, after) = (&rows[0], &rows[2]);
             checks.push(Check::measured(
                 "flow cat0→cat1: geodesic error after / before",
-                after.error_direct / before.error_direct,
+                after.error / before.error,
                 0.8,
-                format!("{:.4} → {:.4}", before.error_direct, after.error_direct),
+                format!("{:.4} → {:.4}", before.error, after.error),
             ));
+            let frac = |r: &Row| r.flipped as f64 / r.n_faces.max(1) as f64;
             checks.push(Check::measured(
                 "flow cat0→cat1: flipped-triangle fraction after − before",
-                after.flipped - before.flipped,
+                frac(after) - frac(before),
                 // Deterministic −1e-4 here; a little room for other thread counts.
                 0.002,
                 format!(
-                    "flipped {:.4} → {:.4} (ground truth {:.4}); energy {:.4} → {:.4}",
-                    before.flipped, after.flipped, rows[1].flipped, after.energy.0, after.energy.1
+                    "flipped {} → {} of {} (ground truth {}); energy {:.4} → {:.4}",
+                    before.flipped,
+                    after.flipped,
+                    after.n_faces,
+                    rows[1].flipped,
+                    after.energy_before,
+                    after.energy_after
                 ),
             ));
         }

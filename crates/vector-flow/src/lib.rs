@@ -32,6 +32,10 @@
 //! (Filippov velocity), pass through vertices into the sector that contains the velocity, and
 //! slide along or stop at boundaries, exactly for the piecewise-constant field.
 //!
+//! **Initial maps** ([`smooth_map`]). A continuous initial map can be built from a vertex map
+//! (nearest neighbours, ZoomOut) or its precise projection by projected Laplacian steps
+//! `y_i ← Proj_N((1 − μ) y_i + μ mean_{j∼i} y_j)` on the images.
+//!
 //! # Conventions
 //!
 //! * Source M, target N. The continuous map `T: M → N` has one image per vertex of M.
@@ -89,6 +93,7 @@ mod expm;
 mod flow;
 mod mesh;
 mod quality;
+mod smooth;
 
 pub use advect::{AdvectConfig, AdvectInfo, BoundaryRule, PointStatus, advect, advect_map, trajectory};
 pub use basis::{FieldBasis, FieldBasisConfig, FieldKinds, FieldLabel, gradient_field};
@@ -100,3 +105,4 @@ pub use flow::{
 };
 pub use mesh::{FlowMesh, SurfaceMap, SurfacePoint};
 pub use quality::{MapQuality, map_quality};
+pub use smooth::{SmoothConfig, smooth_map};

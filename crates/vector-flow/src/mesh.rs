@@ -340,6 +340,57 @@ impl SurfaceMap {
         Ok(opsurf_fmap::PrecisePointMap::new(triangles, weights, target.n_vertices())?)
     }
 
+    /// The inverse of [`SurfaceMap::to_precise`]: an fmap precise map `T_21` (shape 1 = the
+    /// target, e.g. from [`opsurf_fmap::fmap_to_p2p_precise`]) as a surface map. A triangle
+    /// that is a face of the target keeps its weights (reordered to the face's corners); a
+    /// degenerate triple (the image is a vertex, `[v, v, v]`) or a triple that is not a face
+    /// goes to the vertex of largest weight.
+    ///
+    /// # Errors
+    /// [`Error::SizeMismatch`] when the precise map is not into a mesh with the target's
+    /// vertex count, [`Error::VertexOutOfRange`] for a vertex no face uses.
+    pub fn from_precise(map: &opsurf_fmap::PrecisePointMap, target: &FlowMesh) -> Result<Self> {
+        if map.n1() != target.n_vertices() {
+            return Err(Error::SizeMismatch {
+                operation: "SurfaceMap::from_precise",
+                left: "precise map codomain",
+                left_size: map.n1().to_string(),
+                right: "target vertices",
+                right_size: target.n_vertices().to_string(),
+            });
+        }
+        let mut by_vertices: HashMap<[u32; 3], u32> = HashMap::with_capacity(target.n_faces());
+        for (t, f) in target.faces.iter().enumerate() {
+            let mut key = *f;
+            key.sort_unstable();
+            by_vertices.insert(key, t as u32);
+        }
+        let points = map
+            .triangles()
+            .iter()
+            .zip(map.weights())
+            .enumerate()
+            .map(|(i, (tri, w))| {
+                let mut key = *tri;
+                key.sort_unstable();
+                if let Some(&t) = by_vertices.get(&key) {
+                    let f = target.faces[t as usize];
+                    let mut bary = [0.0; 3];
+                    for (c, &v) in f.iter().enumerate() {
+                        bary[c] = tri.iter().zip(w).filter(|(u, _)| **u == v).map(|(_, x)| x).sum();
+                    }
+                    let s: f64 = bary.iter().sum();
+                    if s > 0.0 {
+                        return Ok(SurfacePoint { face: t, bary: bary.map(|b| b / s) });
+                    }
+                }
+                let best = (0..3).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap_or(0);
+                target.vertex_point(tri[best]).map_err(|e| with_entry(e, i))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Self::new(points, target)
+    }
+
     pub(crate) fn points_mut(&mut self) -> &mut [SurfacePoint] {
         &mut self.points
     }

@@ -20,6 +20,9 @@ pub struct MapQuality {
     pub n_faces: usize,
     /// Mean over source edges of `|T(x_i) − T(x_j)| / |x_i − x_j|` (Euclidean).
     pub continuity: f64,
+    /// Mean over source edges of `| |T(x_i) − T(x_j)| / |x_i − x_j| − 1 |`, the Euclidean
+    /// edge-length distortion (0 for an isometry; meaningful when M and N have the same scale).
+    pub mean_distortion: f64,
     /// Largest such ratio.
     pub max_stretch: f64,
 }
@@ -49,6 +52,7 @@ pub fn map_quality(
     let mut flipped = 0;
     let mut collapsed = 0;
     let mut sum = 0.0;
+    let mut distortion = 0.0;
     let mut count = 0usize;
     let mut max_stretch: f64 = 0.0;
     for f in source_faces {
@@ -78,6 +82,7 @@ pub fn map_quality(
             if d0 > 0.0 {
                 let r = norm(sub(x[p], x[q])) / d0;
                 sum += r;
+                distortion += (r - 1.0).abs();
                 count += 1;
                 max_stretch = max_stretch.max(r);
             }
@@ -88,6 +93,7 @@ pub fn map_quality(
         collapsed_faces: collapsed,
         n_faces: source_faces.len(),
         continuity: if count > 0 { sum / count as f64 } else { 0.0 },
+        mean_distortion: if count > 0 { distortion / count as f64 } else { 0.0 },
         max_stretch,
     })
 }

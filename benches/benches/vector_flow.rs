@@ -7,6 +7,10 @@
 //! `OPSURF_BENCH_QUICK=1` only `5k` and the smallest (k, K). Setup (bases, fields, the
 //! perturbed initial map) is not timed. The map is the identity of the torus moved by a smooth
 //! random flow of the field basis; `C*` is the identity's functional map.
+//!
+//! `advect_threads/<mesh>/<n>` advects every point in a rayon pool of n = 1 and 2 threads
+//! (points are independent; the result does not depend on the thread count, which is
+//! asserted): the ratio of the two is the parallel speed-up.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use opsurf_benches::bench_meshes;
@@ -64,6 +68,31 @@ fn vector_flow(c: &mut Criterion) {
                     let info =
                         advect(&mesh, &field, &mut points, -1.0, &AdvectConfig::default()).expect("advect");
                     black_box(info.total_crossings)
+                });
+            });
+        }
+        // Parallel advection: the same field and points in pools of 1 and 2 threads.
+        let config = FieldBasisConfig { n_eigen: 10, ..FieldBasisConfig::default() };
+        let fields = FieldBasis::new(&mesh, basis.Phi(), &basis.Lambda, 20, &config).expect("fields");
+        let field = fields.field(&mesh, &smooth_random_coefficients(&fields, 0.05, 3)).expect("field");
+        let mut reference = None;
+        for threads in [1usize, 2] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
+            let moved = pool
+                .install(|| advect_map(&mesh, &field, &id, 1.0, &AdvectConfig::default()))
+                .expect("advect");
+            match &reference {
+                None => reference = Some(moved.0),
+                Some(r) => assert_eq!(r, &moved.0, "advection must not depend on the thread count"),
+            }
+            group.bench_function(BenchmarkId::new("advect_threads", format!("{name}/{threads}")), |bench| {
+                bench.iter(|| {
+                    pool.install(|| {
+                        let mut points = id.points().to_vec();
+                        let info = advect(&mesh, &field, &mut points, 1.0, &AdvectConfig::default())
+                            .expect("advect");
+                        black_box(info.total_crossings)
+                    })
                 });
             });
         }

@@ -615,7 +615,22 @@ pub(crate) fn experiments(quick: bool) -> Result<()> {
         Sizes { k_M: 60, k_N: 30, n_eigen: 15, iterations: 20, n_eval: 1000, k_fit: 50, k_zoomout: 100 }
     };
     eprintln!("sizes: {sizes:?}");
+    // OPSURF_FLOW_ONLY=name,name runs only the experiments whose names contain one of them;
+    // OPSURF_FLOW_ONLY=verify runs the verify group alone and prints its checks and time.
     let only = std::env::var("OPSURF_FLOW_ONLY").unwrap_or_default();
+    if only == "verify" {
+        let t = Instant::now();
+        let mut checks = Vec::new();
+        flow_checks(&shared, &mut checks);
+        for c in &checks {
+            eprintln!(
+                "{}: {:.4e} (tolerance {:.1e}, pass {}) {}",
+                c.name, c.value, c.tolerance, c.pass, c.detail
+            );
+        }
+        eprintln!("verify group: {:.0} s", t.elapsed().as_secs_f64());
+        return Ok(());
+    }
     let wanted = |name: &str| only.is_empty() || only.split(',').any(|w| name.contains(w));
     let mut all = Vec::new();
     let mut record = |title: &str, rows: Vec<Row>| -> Result<()> {

@@ -78,6 +78,15 @@
 //!   perturbed symmetry the flow moves towards the symmetry but stops short of it; use
 //!   rotated gradients only ([`FieldKinds::RotatedGradients`], area-preserving flows) and a
 //!   rectangular `C*` (k_M > k_N) to limit this.
+//! * Triangle flips (measured on TOSCA hires cat0 → cat1 and the horse gallop, `cargo xtask
+//!   flow-experiments`): even a divergence-free perturbation of the ground truth (rotated
+//!   gradients, whose exact trajectories never collide on edges) leaves ~1–2% of the image
+//!   triangles flipped under the smooth-normal test of [`map_quality`] (the ground truth itself:
+//!   0.04–0.13%); the flow towards the ground-truth map removes about half of them, not all.
+//!   With a wrong `C*` (the pipeline's map when WKS confuses left and right) the flow follows
+//!   `C*` and the error and the flips grow.
+//! * [`smooth_map`] gives no homeomorphism guarantee: on remeshed TOSCA cats the smoothed
+//!   precise ZoomOut map is more continuous but still has many flipped triangles.
 //! * Fields are stationary within an outer iteration; a map is the composition of one flow
 //!   per accepted iteration.
 //! * Genus > 0 lacks the harmonic fields; boundaries break the antisymmetry of rotated

@@ -32,6 +32,10 @@
 //! (Filippov velocity), pass through vertices into the sector that contains the velocity, and
 //! slide along or stop at boundaries, exactly for the piecewise-constant field.
 //!
+//! **Initial maps** ([`smooth_map`]). A continuous initial map can be built from a vertex map
+//! (nearest neighbours, ZoomOut) or its precise projection by projected Laplacian steps
+//! `y_i ← Proj_N((1 − μ) y_i + μ mean_{j∼i} y_j)` on the images.
+//!
 //! # Conventions
 //!
 //! * Source M, target N. The continuous map `T: M → N` has one image per vertex of M.
@@ -74,6 +78,15 @@
 //!   perturbed symmetry the flow moves towards the symmetry but stops short of it; use
 //!   rotated gradients only ([`FieldKinds::RotatedGradients`], area-preserving flows) and a
 //!   rectangular `C*` (k_M > k_N) to limit this.
+//! * Triangle flips (measured on TOSCA hires cat0 → cat1 and the horse gallop, `cargo xtask
+//!   flow-experiments`): even a divergence-free perturbation of the ground truth (rotated
+//!   gradients, whose exact trajectories never collide on edges) leaves ~1–2% of the image
+//!   triangles flipped under the smooth-normal test of [`map_quality`] (the ground truth itself:
+//!   0.04–0.13%); the flow towards the ground-truth map removes about half of them, not all.
+//!   With a wrong `C*` (the pipeline's map when WKS confuses left and right) the flow follows
+//!   `C*` and the error and the flips grow.
+//! * [`smooth_map`] gives no homeomorphism guarantee: on remeshed TOSCA cats the smoothed
+//!   precise ZoomOut map is more continuous but still has many flipped triangles.
 //! * Fields are stationary within an outer iteration; a map is the composition of one flow
 //!   per accepted iteration.
 //! * Genus > 0 lacks the harmonic fields; boundaries break the antisymmetry of rotated
@@ -89,6 +102,7 @@ mod expm;
 mod flow;
 mod mesh;
 mod quality;
+mod smooth;
 
 pub use advect::{AdvectConfig, AdvectInfo, BoundaryRule, PointStatus, advect, advect_map, trajectory};
 pub use basis::{FieldBasis, FieldBasisConfig, FieldKinds, FieldLabel, gradient_field};
@@ -100,3 +114,4 @@ pub use flow::{
 };
 pub use mesh::{FlowMesh, SurfaceMap, SurfacePoint};
 pub use quality::{MapQuality, map_quality};
+pub use smooth::{SmoothConfig, smooth_map};

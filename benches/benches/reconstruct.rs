@@ -166,6 +166,7 @@ fn global(c: &mut Criterion) {
             let opts = GlobalOptions {
                 levels: vec![k],
                 lm: LmOptions { max_iterations: 3, max_cg: 30, cg_tol: 1e-6, ..LmOptions::default() },
+                ..GlobalOptions::default()
             };
             // Checksum: the energy decreases.
             let r = reconstruct(&topo, M.positions(), &terms, &opts, &mut |_, _, _, _, _| {})

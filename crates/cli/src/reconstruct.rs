@@ -190,6 +190,7 @@ pub(crate) fn run(args: &ReconstructArgs, quiet: bool) -> Result<()> {
     let options = GlobalOptions {
         levels: args.levels.clone(),
         lm: LmOptions { max_iterations: args.iterations, max_cg: 50, cg_tol: 1e-5, ..LmOptions::default() },
+        ..GlobalOptions::default()
     };
     let spinner = Spinner::new(quiet, format!("reconstructing {stem}: n = {}, k = {k}", base.n_vertices()));
     let handle = spinner.handle();

@@ -125,7 +125,7 @@ pub fn embed_from_lengths(
         EmbedLin { geo, geo_t, r, scale, scale_t }
     };
     let p0: Vec<f64> = init.iter().flatten().copied().collect();
-    let (p, info) = levenberg_marquardt(p0, &linearize, options, &mut |_, _| {});
+    let (p, info) = levenberg_marquardt(p0, &linearize, None, options, &mut |_, _| {});
     let positions: Vec<[f64; 3]> = p.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     let maxabs = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs())).max(f64::MIN_POSITIVE);
     let x_now = topo.squared_lengths(&positions);

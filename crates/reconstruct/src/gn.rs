@@ -14,6 +14,15 @@ pub(crate) trait Linearized {
     fn jtr(&self, r: &[f64]) -> Vec<f64>;
 }
 
+/// A symmetric positive definite metric P on the parameters: the LM damping is `λ δᵀPδ` and P
+/// preconditions the inner CG.
+pub(crate) trait Metric {
+    /// P v.
+    fn apply(&self, v: &[f64]) -> Vec<f64>;
+    /// P⁻¹ v.
+    fn solve(&self, v: &[f64]) -> Vec<f64>;
+}
+
 /// Options of the Levenberg–Marquardt solver.
 #[derive(Clone, Copy, Debug)]
 pub struct LmOptions {
@@ -58,38 +67,49 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// CG on `(JᵀJ + λI) δ = b`.
-fn cg(lin: &dyn Linearized, lambda: f64, b: &[f64], tol: f64, max_iter: usize) -> (Vec<f64>, usize) {
+/// Preconditioned CG on `(JᵀJ + λP) δ = b` (P = I without a metric; preconditioner P⁻¹).
+fn cg(
+    lin: &dyn Linearized,
+    metric: Option<&dyn Metric>,
+    lambda: f64,
+    b: &[f64],
+    tol: f64,
+    max_iter: usize,
+) -> (Vec<f64>, usize) {
     let n = b.len();
+    let precond = |r: &[f64]| metric.map_or_else(|| r.to_vec(), |m| m.solve(r));
     let mut x = vec![0.0; n];
     let mut r = b.to_vec();
-    let mut p = r.clone();
-    let mut rr = dot(&r, &r);
-    let b2 = rr;
+    let b2 = dot(&r, &r);
     if b2 == 0.0 {
         return (x, 0);
     }
+    let mut z = precond(&r);
+    let mut p = z.clone();
+    let mut rz = dot(&r, &z);
     let mut it = 0;
-    while it < max_iter && rr > tol * tol * b2 {
+    while it < max_iter && dot(&r, &r) > tol * tol * b2 {
         let Jp = lin.jv(&p);
         let mut Ap = lin.jtr(&Jp);
+        let Pp = metric.map_or_else(|| p.clone(), |m| m.apply(&p));
         for i in 0..n {
-            Ap[i] += lambda * p[i];
+            Ap[i] += lambda * Pp[i];
         }
         let pAp = dot(&p, &Ap);
         if !(pAp > 0.0) {
             break;
         }
-        let alpha = rr / pAp;
+        let alpha = rz / pAp;
         for i in 0..n {
             x[i] += alpha * p[i];
             r[i] -= alpha * Ap[i];
         }
-        let rr_new = dot(&r, &r);
-        let beta = rr_new / rr;
-        rr = rr_new;
+        z = precond(&r);
+        let rz_new = dot(&r, &z);
+        let beta = rz_new / rz;
+        rz = rz_new;
         for i in 0..n {
-            p[i] = r[i] + beta * p[i];
+            p[i] = z[i] + beta * p[i];
         }
         it += 1;
     }
@@ -101,6 +121,7 @@ fn cg(lin: &dyn Linearized, lambda: f64, b: &[f64], tol: f64, max_iter: usize) -
 pub(crate) fn levenberg_marquardt<'a, L: Linearized + 'a>(
     p0: Vec<f64>,
     linearize: &dyn Fn(&[f64]) -> L,
+    metric: Option<&dyn Metric>,
     options: &LmOptions,
     progress: &mut dyn FnMut(usize, f64),
 ) -> (Vec<f64>, LmInfo) {
@@ -113,7 +134,8 @@ pub(crate) fn levenberg_marquardt<'a, L: Linearized + 'a>(
     let n = p.len();
     let probe: Vec<f64> = (0..n).map(|i| ((i * 7919 % 1013) as f64 / 1013.0) - 0.5).collect();
     let jp = lin.jv(&probe);
-    let jnorm2 = (dot(&jp, &jp) / dot(&probe, &probe).max(f64::MIN_POSITIVE)).max(f64::MIN_POSITIVE);
+    let pp = metric.map_or_else(|| dot(&probe, &probe), |m| dot(&probe, &m.apply(&probe)));
+    let jnorm2 = (dot(&jp, &jp) / pp.max(f64::MIN_POSITIVE)).max(f64::MIN_POSITIVE);
     let mut lambda = options.lambda0 * jnorm2;
     let mut nu = 2.0;
     let g0 = {
@@ -129,7 +151,7 @@ pub(crate) fn levenberg_marquardt<'a, L: Linearized + 'a>(
             break;
         }
         let b: Vec<f64> = g.iter().map(|v| -v).collect();
-        let (delta, cgi) = cg(&lin, lambda, &b, options.cg_tol, options.max_cg);
+        let (delta, cgi) = cg(&lin, metric, lambda, &b, options.cg_tol, options.max_cg);
         info.cg_iterations += cgi;
         // Predicted decrease: −gᵀδ − ½ δᵀJᵀJδ.
         let Jd = lin.jv(&delta);

@@ -87,13 +87,19 @@
 //! * The bounds of the truncated problems are handled by a simple active set (fix violators at
 //!   the floor, re-solve), not a full NNLS with multiplier checks; lengths are checked against
 //!   the triangle inequality but not projected onto it.
-//! * The global reconstruction has no smoothness regulariser on `X − X_M` (only the LM
-//!   damping), an unpreconditioned CG inner solve, and costs `O(n k²)` per CG iteration.
-//!   It works on small synthetic deformations (162 vertices, twist + stretch: offsets beat
-//!   intrinsic), but on the Sumner poses (large limb motions, n = 5k–8k) it lowers the operator
-//!   energy 5–50× while the vertex error barely moves (lion-03, k = 25: 0.1172 → 0.1171
-//!   RMS/√area for both variants): reconstruction of real poses from truncated operators is
-//!   not achieved yet.
+//! * The global reconstruction on the Sumner poses (large limb motions, n = 5k–8k) is not
+//!   achieved yet. Diagnosis (lion-03, k = 50, 10 LM × 20 CG per level k = 10, 25, 50):
+//!   with the Euclidean LM damping the solver lowers the operator energy 5–50× by moving few
+//!   vertices locally while the vertex error does not move in the 4th digit (0.1172 → 0.1171
+//!   RMS/√area from the base; 0.0293 → 0.0293 even when started three quarters of the way to
+//!   the pose) — a conditioning problem of the metric of the steps, not only of the
+//!   initialisation. The operators do carry the pose: at the base the relative residuals are
+//!   V 0.086, R 0.25, offset V 0.083, offset R 0.32, and `‖V_t − V‖/‖V‖` = 0.10. Three options
+//!   address it ([`GlobalOptions`]): the Sobolev damping metric (default; the first setting
+//!   that moves the vertex error: 0.0293 → 0.0281 from three quarters of the way, σ = 1e-2),
+//!   the extrinsic difference form of the offset terms (default) and an ARAP prior
+//!   (`rigidity`, off by default). The full schedule k = 50, 100, 200 from the base has not
+//!   been measured with them.
 //! * Tetrahedral meshes are not handled (W is not linear in squared lengths at fixed volumes).
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 

@@ -101,8 +101,14 @@ fn full_basis_recovery_of_every_pose() {
             if ea.max(el) > 1e-10 {
                 eprintln!(
                     "  {}: areas {ea:.2e} (null {}, ratio {:.1e}, {} steps) lengths {el:.2e} (null {}, ratio {:.1e}, {} steps, residual {:.1e})",
-                    f.display(), ra.info.null_dim, ra.info.sigma_ratio, ra.info.refinements,
-                    rl.info.null_dim, rl.info.sigma_ratio, rl.info.refinements, rl.info.relative_residual
+                    f.display(),
+                    ra.info.null_dim,
+                    ra.info.sigma_ratio,
+                    ra.info.refinements,
+                    rl.info.null_dim,
+                    rl.info.sigma_ratio,
+                    rl.info.refinements,
+                    rl.info.relative_residual
                 );
             }
         }
@@ -165,6 +171,7 @@ fn truncated_reconstruction_on_poses_lowers_energy() {
                     lambda0: 1e-1,
                     ..LmOptions::default()
                 },
+                ..GlobalOptions::default()
             };
             let t0 = std::time::Instant::now();
             let ri =
@@ -188,11 +195,8 @@ fn truncated_reconstruction_on_poses_lowers_energy() {
             }
             // ... and the result must not be worse than the base.
             assert!(ei <= e0 * 1.01 && eo <= e0 * 1.01, "{folder}/{pose} k = {k}: {e0} -> {ei}, {eo}");
-            // FIXME: on these poses the energy drops 5-50x but the vertex error barely moves
-            // (lion-03, k = 25: 0.1172 -> 0.1171 for both variants), so "offset beats intrinsic"
-            // (issue 5 (b)) is not reached yet: the large, low-frequency pose change needs a
-            // better-conditioned solver (per-level rigid/ARAP initialisation or a
-            // preconditioned inner solve).
+            // Not asserted: "offset beats intrinsic" (issue 5 (b)) is not reached on these
+            // poses yet; see the limitations in the crate docs.
         }
     }
 }

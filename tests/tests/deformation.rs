@@ -1,14 +1,19 @@
 //! Deformation fields as operators across crates (spec part 2 §9 items 13–14): recovery of U
-//! from Δ_U in the full and reduced bases, and transfer to an isometric relabelled copy through
-//! its exact functional map.
+//! from Δ_U in the full and reduced bases, transfer to an isometric relabelled copy through
+//! its exact functional map (one infinitesimal step, and stepped for a finite motion), and
+//! functional-map inference with the deformation commutativity terms (§4.7), whose β = 0 case
+//! must agree with `opsurf_fmap::fit`.
+
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
 use faer::Mat;
 use opsurf_fem_operators::MassKind;
 use opsurf_mesh_io::TriMesh;
 use opsurf_mesh_io::generate::perturbed_icosphere;
 use opsurf_reconstruct::deform::{
-    Conjugation, FullOptions, ReducedOptions, RigidPart, TruncatedOptions, conjugate, recover_full,
-    recover_reduced, recover_truncated, remove_rigid, synthesize_field,
+    Conjugation, DeformationFitConfig, FullOptions, PoseTransferOptions, ReducedOptions, RigidPart,
+    TruncatedOptions, conjugate, descriptor_coefficients, fit_with_deformations, recover_full,
+    recover_reduced, recover_truncated, remove_rigid, synthesize_field, transfer_pose,
 };
 use opsurf_shape_diff::deform::project;
 use opsurf_shape_diff::{BasisOperators, Deformable};
@@ -144,4 +149,243 @@ fn transfer_to_an_isometric_relabelled_copy_reproduces_the_field() {
     )
     .unwrap();
     assert!(U0.iter().flatten().all(|v| *v == 0.0));
+}
+
+/// A rotated copy of `mesh` with vertices relabelled by a random permutation: vertex i of the
+/// copy is vertex `perm[i]` of `mesh`.
+fn relabelled_copy(mesh: &TriMesh, seed: u64) -> (TriMesh, Vec<usize>) {
+    let n = mesh.n_vertices();
+    let r = rand_vec(n, seed);
+    let mut perm: Vec<usize> = (0..n).collect();
+    perm.sort_by(|&i, &j| r[i].total_cmp(&r[j]));
+    let mut inv = vec![0usize; n];
+    for (i, &p) in perm.iter().enumerate() {
+        inv[p] = i;
+    }
+    let (c, si) = (0.8f64.cos(), 0.8f64.sin());
+    let pos: Vec<[f64; 3]> = perm
+        .iter()
+        .map(|&p| {
+            let x = mesh.positions()[p];
+            [c * x[0] - si * x[2] + 0.5, x[1], si * x[0] + c * x[2]]
+        })
+        .collect();
+    let faces: Vec<[u32; 3]> = mesh.faces().iter().map(|f| f.map(|v| inv[v as usize] as u32)).collect();
+    (TriMesh::new(pos, faces).unwrap(), perm)
+}
+
+/// `C = Φ_Nᵀ A_N Π_NM Φ_M` for the vertex map `perm` (vertex i of N ↦ `perm[i]` of M).
+fn induced_map(
+    Phi_M: faer::MatRef<'_, f64>,
+    Phi_N: faer::MatRef<'_, f64>,
+    mesh_N: &TriMesh,
+    perm: &[usize],
+) -> Mat<f64> {
+    let A_N = opsurf_fem_operators::mass(mesh_N, MassKind::Galerkin);
+    let APhi = A_N.as_ref() * Phi_N;
+    Mat::from_fn(Phi_N.ncols(), Phi_M.ncols(), |a, b| {
+        (0..perm.len()).map(|i| APhi[(i, a)] * Phi_M[(perm[i], b)]).sum::<f64>()
+    })
+}
+
+#[test]
+fn stepped_transfer_of_a_finite_motion_to_an_isometric_copy_converges_with_steps() {
+    let mesh = perturbed_icosphere(2, 0.1, 8);
+    let n = mesh.n_vertices();
+    let (mesh_N, perm) = relabelled_copy(&mesh, 12);
+    // A finite, smooth, non-rigid motion: a bend plus a stretch along y.
+    let pose_pos: Vec<[f64; 3]> = mesh
+        .positions()
+        .iter()
+        .map(|x| [x[0] + 0.15 * x[1] * x[1], 1.2 * x[1], x[2] - 0.1 * x[0] * x[1]])
+        .collect();
+    let pose = mesh.with_positions(pose_pos.clone()).unwrap();
+    let k = 60;
+    let (bM, bN) = (basis(&mesh, k), basis(&mesh_N, k));
+    let C = induced_map(bM.Phi(), bN.Phi(), &mesh_N, &perm);
+    let expected: Vec<[f64; 3]> = perm.iter().map(|&p| pose_pos[p]).collect();
+    let expected_mesh = mesh_N.with_positions(expected.clone()).unwrap();
+    let area: f64 = opsurf_fem_operators::face_areas(&expected_mesh).iter().sum();
+    let rest_rms = opsurf_reconstruct::procrustes(mesh_N.positions(), &expected).unwrap().rms / area.sqrt();
+    let mut errors = Vec::new();
+    for steps in [1, 4, 16] {
+        let options = PoseTransferOptions {
+            steps,
+            recovery: TruncatedOptions { mu_smooth: 1e-5, max_iterations: 400, tol: 1e-10 },
+            ..PoseTransferOptions::default()
+        };
+        let mut calls = 0;
+        let out =
+            transfer_pose(&mesh, &pose, &mesh_N, bM.Phi(), bN.Phi(), C.as_ref(), &options, |_, _| calls += 1)
+                .unwrap();
+        assert_eq!((calls, out.steps.len()), (steps, steps));
+        let rms = opsurf_reconstruct::procrustes(&out.positions, &expected).unwrap().rms / area.sqrt();
+        errors.push(rms);
+    }
+    eprintln!("n = {n}, k = {k}: rest RMS/√area {rest_rms:.4}, transferred (1, 4, 16 steps) {errors:?}");
+    assert!(errors[2] < 0.1 * rest_rms, "16 steps: {} vs rest {rest_rms}", errors[2]);
+    assert!(errors[2] < errors[0], "more steps must help: {errors:?}");
+    // A source that does not move transfers to the rest target exactly.
+    let out = transfer_pose(
+        &mesh,
+        &mesh,
+        &mesh_N,
+        bM.Phi(),
+        bN.Phi(),
+        C.as_ref(),
+        &PoseTransferOptions::default(),
+        |_, _| {},
+    )
+    .unwrap();
+    assert_eq!(out.positions, mesh_N.positions());
+    // A pose with other connectivity is an error, not a panic.
+    let other = perturbed_icosphere(1, 0.1, 8);
+    assert!(
+        transfer_pose(
+            &mesh,
+            &other,
+            &mesh_N,
+            bM.Phi(),
+            bN.Phi(),
+            C.as_ref(),
+            &PoseTransferOptions::default(),
+            |_, _| {}
+        )
+        .is_err()
+    );
+}
+
+/// Descriptor coefficients, eigenvalues and the fixed first entry of a pair of bases.
+fn fit_inputs(
+    bM: &Basis,
+    bN: &Basis,
+    mesh: &TriMesh,
+    mesh_N: &TriMesh,
+    k: usize,
+    F1: &Mat<f64>,
+    F2: &Mat<f64>,
+) -> (Mat<f64>, Mat<f64>, f64) {
+    let (A1, A2) = (
+        opsurf_fem_operators::mass(mesh, MassKind::Galerkin),
+        opsurf_fem_operators::mass(mesh_N, MassKind::Galerkin),
+    );
+    let P1 = descriptor_coefficients(bM.Phi().subcols(0, k), A1.as_ref(), F1.as_ref()).unwrap();
+    let P2 = descriptor_coefficients(bN.Phi().subcols(0, k), A2.as_ref(), F2.as_ref()).unwrap();
+    (P1, P2, (bM.Phi()[(0, 0)] * bN.Phi()[(0, 0)]).signum())
+}
+
+#[test]
+fn deformation_fit_without_the_term_is_the_fmap_fit() {
+    use opsurf_fmap::{FitConfig, ShapeBasis, fit};
+    let mesh = perturbed_icosphere(2, 0.1, 21);
+    let mesh_N = perturbed_icosphere(2, 0.12, 22);
+    let (k, kb) = (15, 30);
+    let (bM, bN) = (basis(&mesh, kb), basis(&mesh_N, kb));
+    let F1 = opsurf_spectral::descriptors::hks_auto(bM.evals(), bM.Phi(), 12).unwrap();
+    let F2 = opsurf_spectral::descriptors::hks_auto(bN.evals(), bN.Phi(), 12).unwrap();
+    let (A1, A2) = (
+        opsurf_fem_operators::mass(&mesh, MassKind::Galerkin),
+        opsurf_fem_operators::mass(&mesh_N, MassKind::Galerkin),
+    );
+    let (s1, s2) = (
+        ShapeBasis::from_basis(&bM, A1.as_ref()).unwrap(),
+        ShapeBasis::from_basis(&bN, A2.as_ref()).unwrap(),
+    );
+    let (C_ref, _) =
+        fit(&s1, &s2, F1.as_ref(), F2.as_ref(), &FitConfig { k1: k, k2: k, ..FitConfig::default() }).unwrap();
+    let (P1, P2, sign) = fit_inputs(&bM, &bN, &mesh, &mesh_N, k, &F1, &F2);
+    let first = sign * (s2.area() / s1.area()).sqrt();
+    let config = DeformationFitConfig { deformation_weight: 0.0, ..DeformationFitConfig::default() };
+    let (C, info) = fit_with_deformations(
+        P1.as_ref(),
+        P2.as_ref(),
+        &bM.evals()[..k],
+        &bN.evals()[..k],
+        first,
+        &[],
+        &config,
+    )
+    .unwrap();
+    let e = (&C - C_ref.C_12()).norm_l2() / C_ref.C_12().norm_l2();
+    assert!(e <= 1e-8, "β = 0 vs opsurf_fmap::fit: {e}");
+    assert_eq!(info.deformation_weight_used, 0.0);
+    // Bad inputs are errors.
+    let bad = DeformationFitConfig { deformation_weight: -1.0, ..config };
+    assert!(
+        fit_with_deformations(P1.as_ref(), P2.as_ref(), &bM.evals()[..k], &bN.evals()[..k], first, &[], &bad)
+            .is_err()
+    );
+    assert!(
+        fit_with_deformations(
+            P1.as_ref(),
+            P2.as_ref(),
+            &bM.evals()[..k - 1],
+            &bN.evals()[..k],
+            first,
+            &[],
+            &config
+        )
+        .is_err()
+    );
+    let Y = Mat::<f64>::zeros(k + 1, k + 1);
+    let X = Mat::<f64>::zeros(k, k);
+    assert!(
+        fit_with_deformations(
+            P1.as_ref(),
+            P2.as_ref(),
+            &bM.evals()[..k],
+            &bN.evals()[..k],
+            first,
+            &[(Y.as_ref(), X.as_ref())],
+            &config
+        )
+        .is_err()
+    );
+}
+
+#[test]
+fn deformation_terms_determine_the_map_of_an_isometric_copy() {
+    // With two descriptors the fit cannot determine C; the commutativity with the operators
+    // of corresponding deformations (Δ_U on M and Δ_{U∘perm} on N) does.
+    let mesh = perturbed_icosphere(2, 0.12, 31);
+    let (mesh_N, perm) = relabelled_copy(&mesh, 32);
+    let (k, kb) = (12, 20);
+    let (bM, bN) = (basis(&mesh, kb), basis(&mesh_N, kb));
+    let C_true = induced_map(bM.Phi().subcols(0, k), bN.Phi().subcols(0, k), &mesh_N, &perm);
+    let F1 = opsurf_spectral::descriptors::hks_auto(bM.evals(), bM.Phi(), 2).unwrap();
+    let F2 = opsurf_spectral::descriptors::hks_auto(bN.evals(), bN.Phi(), 2).unwrap();
+    let (P1, P2, sign) = fit_inputs(&bM, &bN, &mesh, &mesh_N, k, &F1, &F2);
+    let (sM, sN) = (Deformable::from_mesh(&mesh).unwrap(), Deformable::from_mesh(&mesh_N).unwrap());
+    let (c, si) = (0.8f64.cos(), 0.8f64.sin());
+    let rot = |x: [f64; 3]| [c * x[0] - si * x[2], x[1], si * x[0] + c * x[2]];
+    let mut ops = Vec::new();
+    for seed in 0..4u64 {
+        let r = rand_vec(3 * mesh.n_vertices(), 50 + seed);
+        // Smooth fields: random combinations of the first eigenfunctions per coordinate.
+        let U: Vec<[f64; 3]> = (0..mesh.n_vertices())
+            .map(|v| [0, 1, 2].map(|d| (1..8).map(|i| r[3 * i + d] * bM.Phi()[(v, i)]).sum::<f64>()))
+            .collect();
+        let U_N: Vec<[f64; 3]> = perm.iter().map(|&p| rot(U[p])).collect();
+        let Y = project(&sM.infinitesimal(&U).unwrap(), bM.Phi().subcols(0, k)).unwrap();
+        let X = project(&sN.infinitesimal(&U_N).unwrap(), bN.Phi().subcols(0, k)).unwrap();
+        ops.push((Y, X));
+    }
+    let refs: Vec<_> = ops.iter().map(|(Y, X)| (Y.as_ref(), X.as_ref())).collect();
+    let (l1, l2) = (&bM.evals()[..k], &bN.evals()[..k]);
+    let err = |beta: f64| {
+        // No Laplacian term: two descriptors leave each row of C underdetermined.
+        let config = DeformationFitConfig {
+            deformation_weight: beta,
+            laplacian_weight: 0.0,
+            ..DeformationFitConfig::default()
+        };
+        let (C, info) =
+            fit_with_deformations(P1.as_ref(), P2.as_ref(), l1, l2, sign, &refs, &config).unwrap();
+        ((&C - &C_true).norm_l2() / C_true.norm_l2(), info)
+    };
+    let (e0, _) = err(0.0);
+    let (e1, info) = err(100.0);
+    eprintln!("‖C − C_true‖/‖C_true‖: descriptors only {e0:.3e}, with deformation terms {e1:.3e} ({info:?})");
+    assert!(e0 > 0.3, "two descriptors should not determine the map ({e0})");
+    assert!(e1 < 1e-3, "the deformation terms should ({e1})");
 }

@@ -47,6 +47,10 @@ pub(crate) const GROUPS: &[Group] = &[
         name: "reconstruct: full-basis recovery on the sequences",
         run: crate::checks_reconstruct::full_basis,
     },
+    Group {
+        name: "deformations: cat/lion map inference (§4.7) and pose transfer (§4.6)",
+        run: crate::checks_deform::deformation,
+    },
 ];
 
 /// An inclusive range of counts.

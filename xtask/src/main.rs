@@ -11,11 +11,12 @@
 
 mod bench;
 mod checks;
+mod checks_deform;
+mod checks_flow;
 mod checks_fmap;
 mod checks_learning;
-mod checks_flow;
-mod checks_shape_diff;
 mod checks_reconstruct;
+mod checks_shape_diff;
 mod shared;
 mod verify;
 
@@ -36,6 +37,9 @@ enum Command {
     Verify,
     /// Run the criterion benchmarks and compare with the committed baseline.
     Bench(bench::Args),
+    /// The deformation group of verify alone (cat/lion map inference and pose transfer;
+    /// renders in target/deform).
+    DeformChecks,
     /// Vector-field flow experiments (symmetry blending, map improvement) with figures in target/flow.
     FlowExperiments {
         /// Small sizes (a few minutes).
@@ -49,6 +53,7 @@ fn main() {
     let result: Result<()> = match cli.command {
         Command::Verify => verify::run(),
         Command::Bench(args) => bench::run(&args),
+        Command::DeformChecks => checks_deform::run_alone(),
         Command::FlowExperiments { quick } => checks_flow::experiments(quick),
     };
     if let Err(e) = result {

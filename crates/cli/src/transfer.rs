@@ -3,9 +3,11 @@
 //!
 //! The source motion `U = X' − X` is split into T steps; each step's operator
 //! `D_M = Φ_Mᵀ Δ_{U/T}(X_{s+½}) Φ_M` is carried to the target by the functional map
-//! `C = Φ_Nᵀ A_N Π_NM Φ_M` (`C D_M C⁺`), and the target step is recovered as a full field by
-//! matrix-free CG at the current target geometry. The vertex map (`--map`, one 0-based source
-//! vertex per target vertex, e.g. `lion2cat.txt`) is used only to build C; with `--expected`
+//! C (`C D_M C⁺`), and the target step is recovered as a full field by matrix-free CG at the
+//! current target geometry. C is either computed by the opsurf functional-map pipeline between
+//! the rest shapes (`opsurf match` defaults; the default when the vertex counts differ, or with
+//! `--fmap`), or induced by a vertex map (`--map`, one 0-based source vertex per target vertex,
+//! e.g. `lion2cat.txt`: `C = Φ_Nᵀ A_N Π_NM Φ_M`), which is used only to build C; with `--expected`
 //! the result is compared (Procrustes RMS / √area) with a ground-truth pose, and `--render`
 //! writes a side-by-side PNG (source pose, transferred, expected).
 
@@ -14,12 +16,11 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use faer::Mat;
 use opsurf_fem_operators::MassKind;
+use opsurf_fmap::{NoProgress, PipelineConfig, match_shapes};
 use opsurf_mesh_io::TriMesh;
 use opsurf_reconstruct::deform::{
-    Conjugation, TransferOptions, TruncatedOptions, recover_truncated, transfer,
+    Conjugation, PoseTransfer, PoseTransferOptions, TransferStep, TruncatedOptions, transfer_pose,
 };
-use opsurf_shape_diff::Deformable;
-use opsurf_shape_diff::deform::project;
 use opsurf_spectral::{EigsOptions, laplacian_basis};
 use std::path::PathBuf;
 
@@ -35,10 +36,14 @@ pub(crate) struct TransferArgs {
     /// Where to write the transferred target pose (.ply, .obj, .off).
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
-    /// Target → source vertex map: one 0-based source vertex index per target vertex (text).
-    /// Without it, source and target must have the same vertex count (identity map).
+    /// Target → source vertex map: one 0-based source vertex index per target vertex (text),
+    /// used only to build the functional map. Without it: the identity when the vertex counts
+    /// agree (unless --fmap), else the opsurf functional-map pipeline between the rest shapes.
     #[arg(long, value_name = "FILE")]
     map: Option<PathBuf>,
+    /// Compute the functional map with the opsurf pipeline even when the vertex counts agree.
+    #[arg(long, conflicts_with = "map")]
+    fmap: bool,
     /// Basis size on the source and on the target.
     #[arg(long, default_value_t = 60)]
     k: usize,
@@ -95,76 +100,98 @@ fn read_map(path: &PathBuf, n_target: usize, n_source: usize) -> Result<Vec<usiz
     Ok(map)
 }
 
-/// The transfer itself, shared with the verify checks: returns the target pose.
-pub(crate) struct Transferred {
-    /// The transferred target positions.
-    pub(crate) positions: Vec<[f64; 3]>,
-    /// Per-step relative residuals of the target recovery.
-    pub(crate) residuals: Vec<f64>,
+/// Where the functional map C_MN of a transfer comes from.
+pub(crate) enum MapSource<'a> {
+    /// Induced by a target → source vertex map: `C = Φ_Nᵀ A_N Π_NM Φ_M` (Galerkin bases).
+    Vertices(&'a [usize]),
+    /// Computed by the opsurf functional-map pipeline (`opsurf match` defaults: WKS, fit,
+    /// ZoomOut to `k_basis`) between the rest shapes; no pointwise input.
+    Pipeline,
 }
 
-/// Runs the pipeline on meshes already read.
-#[allow(clippy::too_many_arguments)]
+/// The bases and the functional map a transfer runs on.
+pub(crate) struct MapAndBases {
+    /// Φ_M (n_M × k).
+    pub(crate) Phi_M: Mat<f64>,
+    /// Φ_N (n_N × k).
+    pub(crate) Phi_N: Mat<f64>,
+    /// C_MN (k × k).
+    pub(crate) C: Mat<f64>,
+    /// What was used, for the report.
+    pub(crate) description: String,
+}
+
+/// Builds the bases and C for `k` functions.
+pub(crate) fn map_and_bases(
+    source_rest: &TriMesh,
+    target_rest: &TriMesh,
+    source: &MapSource<'_>,
+    k: usize,
+) -> Result<MapAndBases> {
+    match source {
+        MapSource::Vertices(map) => {
+            let options = EigsOptions::default();
+            let (bM, _) =
+                laplacian_basis(source_rest, k, MassKind::Galerkin, &options).context("source basis")?;
+            let (bN, _) =
+                laplacian_basis(target_rest, k, MassKind::Galerkin, &options).context("target basis")?;
+            let A_N = opsurf_fem_operators::mass(target_rest, MassKind::Galerkin);
+            let APhi = A_N.as_ref() * bN.Phi();
+            let PhiM = bM.Phi();
+            let n_N = target_rest.n_vertices();
+            let C =
+                Mat::from_fn(k, k, |a, b| (0..n_N).map(|i| APhi[(i, a)] * PhiM[(map[i], b)]).sum::<f64>());
+            Ok(MapAndBases {
+                Phi_M: PhiM.to_owned(),
+                Phi_N: bN.Phi().to_owned(),
+                C,
+                description: "induced by the vertex map".into(),
+            })
+        }
+        MapSource::Pipeline => {
+            let config = PipelineConfig {
+                k_basis: k.max(100).min(source_rest.n_vertices().min(target_rest.n_vertices()) - 1),
+                ..PipelineConfig::default()
+            };
+            let res = match_shapes(source_rest, target_rest, &config, &mut NoProgress)
+                .context("functional map between the rest shapes")?;
+            let C = res.C_12.C_12();
+            if C.nrows() < k || C.ncols() < k {
+                bail!("the functional map has {} × {} entries, fewer than --k {k}", C.nrows(), C.ncols());
+            }
+            Ok(MapAndBases {
+                Phi_M: res.basis1.Phi().subcols(0, k).to_owned(),
+                Phi_N: res.basis2.Phi().subcols(0, k).to_owned(),
+                C: C.submatrix(0, 0, k, k).to_owned(),
+                description: format!("opsurf fmap pipeline (WKS fit, ZoomOut to {})", C.nrows()),
+            })
+        }
+    }
+}
+
+/// Runs the pipeline on meshes already read: returns the transferred target positions and the
+/// per-step reports.
 pub(crate) fn transfer_meshes(
     source_rest: &TriMesh,
     source_pose: &TriMesh,
     target_rest: &TriMesh,
-    map: &[usize],
-    k: usize,
-    steps: usize,
-    smooth: f64,
-    iterations: usize,
-    conjugation: Conjugation,
-    mut on_step: impl FnMut(usize, f64),
-) -> Result<Transferred> {
+    bases: &MapAndBases,
+    options: &PoseTransferOptions,
+    on_step: impl FnMut(usize, &TransferStep),
+) -> Result<PoseTransfer> {
     if source_pose.faces() != source_rest.faces() {
         bail!("the source pose does not have the connectivity of the source rest shape");
     }
-    let options = EigsOptions::default();
-    let (bM, _) = laplacian_basis(source_rest, k, MassKind::Galerkin, &options).context("source basis")?;
-    let (bN, _) = laplacian_basis(target_rest, k, MassKind::Galerkin, &options).context("target basis")?;
-    let A_N = opsurf_fem_operators::mass(target_rest, MassKind::Galerkin);
-    let APhi = A_N.as_ref() * bN.Phi();
-    let (PhiM, PhiN) = (bM.Phi(), bN.Phi());
-    let n_N = target_rest.n_vertices();
-    let C = Mat::from_fn(k, k, |a, b| (0..n_N).map(|i| APhi[(i, a)] * PhiM[(map[i], b)]).sum::<f64>());
-    let X = source_rest.positions();
-    let Xp = source_pose.positions();
-    let T = steps as f64;
-    let U_step: Vec<[f64; 3]> = X.iter().zip(Xp).map(|(a, b)| [0, 1, 2].map(|d| (b[d] - a[d]) / T)).collect();
-    let faces_M = source_rest.faces().to_vec();
-    let faces_N = target_rest.faces().to_vec();
-    let mut residuals = Vec::new();
-    let (Y, _) = transfer::<anyhow::Error, _, _, _>(
-        target_rest.positions(),
-        C.as_ref(),
-        |s| {
-            let t = (s as f64 + 0.5) / T;
-            let mid: Vec<[f64; 3]> =
-                X.iter().zip(Xp).map(|(a, b)| [0, 1, 2].map(|d| a[d] + t * (b[d] - a[d]))).collect();
-            let shape = Deformable::new(mid, faces_M.clone()).context("source step geometry")?;
-            Ok(project(&shape.infinitesimal(&U_step)?, PhiM)?)
-        },
-        |Y, D_N| {
-            let shape = Deformable::new(Y.to_vec(), faces_N.clone()).context("target step geometry")?;
-            let W = shape.stiffness();
-            let (U, info) = recover_truncated(
-                shape.linear_map().as_ref(),
-                W.symbolic(),
-                PhiN,
-                D_N,
-                Some(W.as_ref()),
-                &TruncatedOptions { mu_smooth: smooth, max_iterations: iterations, tol: 1e-10 },
-            )?;
-            Ok((U, info.relative_residual))
-        },
-        |s, step| {
-            residuals.push(step.relative_residual);
-            on_step(s, step.relative_residual);
-        },
-        &TransferOptions { steps, conjugation },
-    )?;
-    Ok(Transferred { positions: Y, residuals })
+    Ok(transfer_pose(
+        source_rest,
+        source_pose,
+        target_rest,
+        bases.Phi_M.as_ref(),
+        bases.Phi_N.as_ref(),
+        bases.C.as_ref(),
+        options,
+        on_step,
+    )?)
 }
 
 /// Procrustes RMS of `a` against `b`, divided by √area(b).
@@ -181,8 +208,13 @@ pub(crate) fn render_side_by_side(
     result: &TriMesh,
     expected: Option<&TriMesh>,
 ) -> Result<()> {
-    use opsurf_viz::{Coloring, Image, RenderOptions, Rgb, Scene};
-    let options = RenderOptions { width: 420, height: 420, ..RenderOptions::default() };
+    use opsurf_viz::{Camera, Coloring, Image, RenderOptions, Rgb, Scene};
+    let options = RenderOptions {
+        width: 420,
+        height: 420,
+        camera: Camera { azimuth_deg: 60.0, ..Camera::default() },
+        ..RenderOptions::default()
+    };
     let grey = Coloring::Uniform(Rgb([190, 190, 200]));
     let mut images = vec![
         Scene::new(source_pose, grey).render(&options)?.with_title("source pose", 2, Rgb::WHITE)?,
@@ -202,50 +234,85 @@ pub(crate) fn render_side_by_side(
 /// Runs `opsurf transfer`.
 pub(crate) fn run(args: &TransferArgs, quiet: bool) -> Result<()> {
     let (m, mp, n) = (read(&args.source_rest)?, read(&args.source_pose)?, read(&args.target_rest)?);
-    let map = match &args.map {
-        Some(p) => read_map(p, n.n_vertices(), m.n_vertices())?,
-        None if m.n_vertices() == n.n_vertices() => (0..n.n_vertices()).collect(),
-        None => bail!(
-            "source ({}) and target ({}) have different vertex counts: pass --map",
-            m.n_vertices(),
-            n.n_vertices()
-        ),
-    };
-    if args.k == 0 || args.k > m.n_vertices().min(n.n_vertices()) {
-        bail!("--k {} must be between 1 and the smaller vertex count", args.k);
+    if mp.faces() != m.faces() {
+        bail!(
+            "{} does not have the connectivity of {} (same faces needed)",
+            args.source_pose.display(),
+            args.source_rest.display()
+        );
     }
-    let spinner = Spinner::new(quiet, format!("transfer: bases (k = {})", args.k));
+    let vertex_map = match &args.map {
+        Some(p) => Some(read_map(p, n.n_vertices(), m.n_vertices())?),
+        None if m.n_vertices() == n.n_vertices() && !args.fmap => Some((0..n.n_vertices()).collect()),
+        None => None,
+    };
+    if args.k < 2 || args.k >= m.n_vertices().min(n.n_vertices()) {
+        bail!("--k {} must be at least 2 and below the smaller vertex count", args.k);
+    }
+    if args.steps == 0 {
+        bail!("--steps must be at least 1");
+    }
+    if !(args.smooth.is_finite() && args.smooth >= 0.0) {
+        bail!("--smooth {} must be finite and non-negative", args.smooth);
+    }
+    let expected = args.expected.as_ref().map(read).transpose()?;
+    if let Some(e) = &expected
+        && e.n_vertices() != n.n_vertices()
+    {
+        bail!("--expected has {} vertices, the target {}", e.n_vertices(), n.n_vertices());
+    }
     let started = std::time::Instant::now();
-    let conj = if args.transpose { Conjugation::Transpose } else { Conjugation::PseudoInverse };
+    let source = match &vertex_map {
+        Some(v) => MapSource::Vertices(v),
+        None => MapSource::Pipeline,
+    };
+    let spinner = Spinner::new(
+        quiet,
+        match source {
+            MapSource::Vertices(_) => format!("transfer: bases (k = {})", args.k),
+            MapSource::Pipeline => format!("transfer: functional map (opsurf match, k = {})", args.k),
+        },
+    );
+    let bases = map_and_bases(&m, &n, &source, args.k)?;
+    let map_seconds = started.elapsed().as_secs_f64();
     let steps = args.steps;
-    let out =
-        transfer_meshes(&m, &mp, &n, &map, args.k, steps, args.smooth, args.iterations, conj, |s, r| {
-            if let Some(h) = spinner.handle() {
-                h.set_message(format!("transfer: step {}/{steps}, residual {r:.3e}", s + 1));
-            }
-        })?;
+    let options = PoseTransferOptions {
+        steps,
+        conjugation: if args.transpose { Conjugation::Transpose } else { Conjugation::PseudoInverse },
+        recovery: TruncatedOptions { mu_smooth: args.smooth, max_iterations: args.iterations, tol: 1e-10 },
+    };
+    let out = transfer_meshes(&m, &mp, &n, &bases, &options, |s, step| {
+        if let Some(h) = spinner.handle() {
+            h.set_message(format!(
+                "transfer: step {}/{steps}, residual {:.3e}",
+                s + 1,
+                step.relative_residual
+            ));
+        }
+    })?;
     spinner.finish();
     let result = n.with_positions(out.positions.clone())?;
     opsurf_mesh_io::write(&args.out, &result).with_context(|| format!("writing {}", args.out.display()))?;
-    let expected = args.expected.as_ref().map(read).transpose()?;
+    let residuals: Vec<f64> = out.steps.iter().map(|s| s.relative_residual).collect();
     let mut report = serde_json::json!({
         "source_vertices": m.n_vertices(),
         "target_vertices": n.n_vertices(),
+        "map": bases.description,
         "k": args.k,
         "steps": steps,
-        "step_residuals": out.residuals,
+        "step_residuals": residuals,
+        "step_rms": out.steps.iter().map(|s| s.step_rms).collect::<Vec<_>>(),
+        "map_seconds": map_seconds,
         "seconds": started.elapsed().as_secs_f64(),
         "out": args.out.display().to_string(),
     });
     if let Some(e) = &expected {
-        if e.n_vertices() != n.n_vertices() {
-            bail!("--expected has {} vertices, the target {}", e.n_vertices(), n.n_vertices());
-        }
         report["rms_over_sqrt_area"] = normalised_rms(&out.positions, e)?.into();
         report["rest_rms_over_sqrt_area"] = normalised_rms(n.positions(), e)?.into();
     }
     if let Some(p) = &args.render {
         render_side_by_side(p, &mp, &result, expected.as_ref())?;
+        report["render"] = p.display().to_string().into();
     }
     let text = serde_json::to_string_pretty(&report)?;
     if let Some(p) = &args.report {

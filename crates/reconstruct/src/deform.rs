@@ -472,6 +472,10 @@ pub fn conjugate(D_M: MatRef<'_, f64>, C: MatRef<'_, f64>, how: Conjugation) -> 
     Ok(Mat::from_fn(D.nrows(), D.ncols(), |i, j| 0.5 * (D[(i, j)] + D[(j, i)])))
 }
 
+pub use crate::deform_fmap::{
+    DeformationFitConfig, DeformationFitInfo, descriptor_coefficients, fit_with_deformations,
+};
 pub use crate::deform_transfer::{
-    TransferOptions, TransferStep, TruncatedInfo, TruncatedOptions, recover_truncated, transfer,
+    PoseTransfer, PoseTransferOptions, TransferOptions, TransferStep, TruncatedInfo, TruncatedOptions,
+    recover_truncated, transfer, transfer_pose,
 };

@@ -285,3 +285,117 @@ where
     }
     Ok((Y, log))
 }
+
+/// Options of [`transfer_pose`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseTransferOptions {
+    /// Time steps T the source motion is split into (default 8).
+    pub steps: usize,
+    /// How operators are carried by the map (default `C D C⁺`).
+    pub conjugation: Conjugation,
+    /// Options of the per-step truncated recovery on the target (default: smoothness 1e-4,
+    /// 300 CG iterations, tolerance 1e-10).
+    pub recovery: TruncatedOptions,
+}
+
+impl Default for PoseTransferOptions {
+    fn default() -> Self {
+        PoseTransferOptions {
+            steps: 8,
+            conjugation: Conjugation::PseudoInverse,
+            recovery: TruncatedOptions { mu_smooth: 1e-4, max_iterations: 300, tol: 1e-10 },
+        }
+    }
+}
+
+/// The result of [`transfer_pose`].
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub struct PoseTransfer {
+    /// The transferred target positions (connectivity of the target rest shape).
+    pub positions: Vec<[f64; 3]>,
+    /// One report per time step.
+    pub steps: Vec<TransferStep>,
+}
+
+/// Deformation transfer of a pose (spec §4.6) without pointwise correspondence: the source
+/// motion `U = X' − X` (same connectivity) is split into T steps; step s has the source
+/// operator `D_M^s = Φ_Mᵀ Δ_{U/T}(X_{s+½}) Φ_M` (the infinitesimal shape difference at the
+/// midpoint geometry of the step, projected on the rest basis), carried to the target by
+/// `C = C_MN` (k_N × k_M), and recovered as a full field on the current target geometry by
+/// [`recover_truncated`] (smoothness on its current stiffness). `Phi_M` (n_M × k_M) and `Phi_N`
+/// (n_N × k_N) are the rest bases C is expressed in.
+///
+/// `on_step(s, report)` is called after every step.
+///
+/// # Errors
+/// [`Error::DimensionMismatch`] when the source pose does not share the source connectivity or
+/// a basis does not fit C or its mesh; [`Error::Deformation`] for a step geometry with a
+/// collapsed face; the errors of [`conjugate`] and [`recover_truncated`].
+#[allow(clippy::too_many_arguments)]
+pub fn transfer_pose(
+    source_rest: &opsurf_mesh_io::TriMesh,
+    source_pose: &opsurf_mesh_io::TriMesh,
+    target_rest: &opsurf_mesh_io::TriMesh,
+    Phi_M: MatRef<'_, f64>,
+    Phi_N: MatRef<'_, f64>,
+    C: MatRef<'_, f64>,
+    options: &PoseTransferOptions,
+    mut on_step: impl FnMut(usize, &TransferStep),
+) -> Result<PoseTransfer> {
+    use opsurf_shape_diff::Deformable;
+    use opsurf_shape_diff::deform::project;
+    if source_pose.faces() != source_rest.faces() {
+        return Err(Error::DimensionMismatch {
+            what: "source pose faces (the connectivity of the source rest shape)",
+            expected: source_rest.n_faces(),
+            got: source_pose.n_faces(),
+        });
+    }
+    if Phi_M.nrows() != source_rest.n_vertices() || C.ncols() != Phi_M.ncols() {
+        return Err(Error::DimensionMismatch {
+            what: "source basis (n_M × k_M, k_M = columns of C)",
+            expected: C.ncols(),
+            got: Phi_M.ncols(),
+        });
+    }
+    if Phi_N.nrows() != target_rest.n_vertices() || C.nrows() != Phi_N.ncols() {
+        return Err(Error::DimensionMismatch {
+            what: "target basis (n_N × k_N, k_N = rows of C)",
+            expected: C.nrows(),
+            got: Phi_N.ncols(),
+        });
+    }
+    let X = source_rest.positions();
+    let Xp = source_pose.positions();
+    let T = options.steps.max(1) as f64;
+    let U_step: Vec<[f64; 3]> = X.iter().zip(Xp).map(|(a, b)| [0, 1, 2].map(|d| (b[d] - a[d]) / T)).collect();
+    let (faces_M, faces_N) = (source_rest.faces(), target_rest.faces());
+    let (Y, steps) = transfer::<Error, _, _, _>(
+        target_rest.positions(),
+        C,
+        |s| {
+            let t = (s as f64 + 0.5) / T;
+            let mid: Vec<[f64; 3]> =
+                X.iter().zip(Xp).map(|(a, b)| [0, 1, 2].map(|d| a[d] + t * (b[d] - a[d]))).collect();
+            let shape = Deformable::new(mid, faces_M.to_vec())?;
+            Ok(project(&shape.infinitesimal(&U_step)?, Phi_M)?)
+        },
+        |Y, D_N| {
+            let shape = Deformable::new(Y.to_vec(), faces_N.to_vec())?;
+            let W = shape.stiffness();
+            let (U, info) = recover_truncated(
+                shape.linear_map().as_ref(),
+                W.symbolic(),
+                Phi_N,
+                D_N,
+                Some(W.as_ref()),
+                &options.recovery,
+            )?;
+            Ok((U, info.relative_residual))
+        },
+        |s, step| on_step(s, step),
+        &TransferOptions { steps: options.steps, conjugation: options.conjugation },
+    )?;
+    Ok(PoseTransfer { positions: Y, steps })
+}

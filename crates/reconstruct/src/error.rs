@@ -108,6 +108,9 @@ pub enum Error {
     /// A file-level problem from mesh-io (reading operators or meshes).
     #[error(transparent)]
     MeshIo(#[from] opsurf_mesh_io::Error),
+    /// A deformation operator could not be built (degenerate or collapsed cell, bad field).
+    #[error(transparent)]
+    Deformation(#[from] opsurf_shape_diff::Error),
 }
 
 /// The first non-finite entry of `values`, as an error naming `what`.

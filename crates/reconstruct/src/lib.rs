@@ -77,8 +77,10 @@
 //! **Deformations** ([`deform`], thesis ch. 8, spec §4.5–4.6): recovery of a displacement field
 //! U from its infinitesimal shape difference, in a per-coordinate basis (`U = Ψα`, a 3q × 3q
 //! Gram system) or in the full basis (iterated Tikhonov on `LᵀL`, minimum-norm, so modulo rigid
-//! motions), rigid-motion removal, transport of operators by a functional map (`C D_M C⁺`) and
-//! stepped deformation transfer.
+//! motions), rigid-motion removal, transport of operators by a functional map (`C D_M C⁺`),
+//! stepped deformation transfer of a pose (`deform::transfer_pose`, operators built with
+//! `opsurf_shape_diff::Deformable`), and functional-map inference with deformation
+//! commutativity terms added to the fmap energy (`deform::fit_with_deformations`, §4.7).
 //!
 //! # Current limitations
 //!
@@ -98,6 +100,7 @@
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod deform;
+mod deform_fmap;
 mod deform_transfer;
 mod embed;
 mod error;

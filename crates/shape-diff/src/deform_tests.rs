@@ -1,6 +1,8 @@
 //! Tests of the deformation operators: spec part 2 §9 items 10–12 (finite differences, edge
 //! form, rigid motions, scaling identities, kernel dimensions) and the basis operators.
 
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
 use crate::deform::{Deformable, DeformableSolid, DeformableSurface, flatten, project};
 use crate::deform_basis::BasisOperators;
 use crate::error::Error;

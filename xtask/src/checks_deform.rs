@@ -1,0 +1,403 @@
+//! `cargo xtask verify` group of the deformation operators (issue 6, thesis ch. 8, spec part 2
+//! §4.6–4.7) on the Sumner cat and lion (`data/sequences/{cat_poses, lion_poses}`, lion pose k
+//! was made by transferring cat pose k; ground truth `nonisometric/sumner_lion_cat/lion2cat.txt`):
+//!
+//! * **map inference** (§4.7): the functional map cat → lion from WKS descriptors (descriptor +
+//!   Laplacian terms, `opsurf_reconstruct::deform::fit_with_deformations` with β = 0, which is
+//!   `opsurf_fmap::fit`) and the same energy with the deformation commutativity terms of the 9
+//!   corresponding pose pairs (`Φᵀ (S(X_pose) − W) Φ`, unified shape differences of unit-area
+//!   shapes). The term must lower both the flip rate (lion vertices mapped closer to the mirror
+//!   image of their true cat vertex, mirror = reflection x → −x of the cat reference) and the
+//!   mean geodesic error (heat method, / √area of the cat);
+//! * **deformation transfer** (§4.6) of cat poses to the lion reference through the functional
+//!   map of the opsurf pipeline (`opsurf match` defaults between the rest shapes) and, as a
+//!   control, through the map induced by `lion2cat.txt`: vertex RMS after Procrustes / √area
+//!   against the matching lion pose, compared with the rest lion (doing nothing). The control
+//!   must beat doing nothing on average. PNG renders (source pose, transferred through each map,
+//!   expected) go to `target/deform/`.
+//!
+//! `OPSURF_DEFORM_POSES` (a comma-separated list such as `01,05`, or `all`) selects the poses
+//! transferred; the default is poses 01 and 05 (the verify time budget). `cargo xtask
+//! deform-checks` runs this group alone.
+
+use crate::verify::Check;
+use anyhow::{Context, Result, anyhow};
+use faer::Mat;
+use faer::sparse::SparseColMat;
+use opsurf_fem_operators::{MassKind, face_areas, mass};
+use opsurf_fmap::eval::{GroundTruth, SurfaceDistances, map_geodesic_errors};
+use opsurf_fmap::{
+    FunctionalMap, NoProgress, P2pMethod, PipelineConfig, ShapeBasis, ZoomOutConfig, fmap_to_p2p,
+    match_shapes, zoomout,
+};
+use opsurf_mesh_io::TriMesh;
+use opsurf_reconstruct::deform::{
+    DeformationFitConfig, PoseTransferOptions, descriptor_coefficients, fit_with_deformations, transfer_pose,
+};
+use opsurf_shape_diff::Deformable;
+use opsurf_shape_diff::deform::project;
+use opsurf_spectral::descriptors::{WksSampling, wks_auto};
+use opsurf_spectral::geodesic::HeatOptions;
+use opsurf_spectral::{Basis, EigsOptions, laplacian_basis};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Basis functions of the map-inference experiment (bases, descriptors) and of the fit.
+const K_BASIS: usize = 60;
+/// Size of the fitted map.
+const K_FIT: usize = 30;
+/// Relative weight β of the deformation terms.
+const BETA: f64 = 1.0;
+/// Basis size of the transfer.
+const K_TRANSFER: usize = 60;
+/// Poses transferred by default (the verify budget); `OPSURF_DEFORM_POSES=all` runs all 9.
+const DEFAULT_POSES: &[&str] = &["01", "05"];
+
+/// A sequence: its reference and its poses, sorted by name.
+struct Sequence {
+    rest: TriMesh,
+    poses: Vec<(String, TriMesh)>,
+}
+
+fn load_sequence(shared: &Path, folder: &str, reference: &str) -> Result<Sequence> {
+    let dir = shared.join("data/sequences").join(folder);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .with_context(|| format!("reading {}", dir.display()))?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "obj"))
+        .collect();
+    files.sort();
+    let mut rest = None;
+    let mut poses = Vec::new();
+    for f in files {
+        let name = f.file_stem().and_then(|s| s.to_str()).unwrap_or_default().to_string();
+        let mesh = opsurf_mesh_io::read(&f).with_context(|| format!("loading {}", f.display()))?;
+        if name == reference {
+            rest = Some(mesh);
+        } else {
+            poses.push((name, mesh));
+        }
+    }
+    let rest = rest.ok_or_else(|| anyhow!("no {reference}.obj in {}", dir.display()))?;
+    Ok(Sequence { rest, poses })
+}
+
+fn area(mesh: &TriMesh) -> f64 {
+    face_areas(mesh).iter().sum()
+}
+
+/// The mesh scaled by `s` about the origin.
+fn scaled(mesh: &TriMesh, s: f64) -> Result<TriMesh> {
+    Ok(mesh.with_positions(mesh.positions().iter().map(|p| p.map(|c| c * s)).collect())?)
+}
+
+/// The vertex nearest to the mirror image (x → −x) of every vertex.
+fn mirror_map(mesh: &TriMesh) -> Vec<u32> {
+    let p = mesh.positions();
+    p.iter()
+        .map(|q| {
+            let r = [-q[0], q[1], q[2]];
+            let mut best = (f64::INFINITY, 0u32);
+            for (j, x) in p.iter().enumerate() {
+                let d = (x[0] - r[0]).powi(2) + (x[1] - r[1]).powi(2) + (x[2] - r[2]).powi(2);
+                if d < best.0 {
+                    best = (d, j as u32);
+                }
+            }
+            best.1
+        })
+        .collect()
+}
+
+/// The cat and lion sequences and `lion2cat`.
+fn load_all(shared: &Path) -> Result<(Sequence, Sequence, Vec<u32>)> {
+    let cat = load_sequence(shared, "cat_poses", "cat-reference")?;
+    let lion = load_sequence(shared, "lion_poses", "lion-reference")?;
+    let path = shared.join("data/nonisometric/sumner_lion_cat/lion2cat.txt");
+    let map = opsurf_mesh_io::corres::read_dense_map(&path).with_context(|| format!("{}", path.display()))?;
+    if map.len() != lion.rest.n_vertices() || cat.poses.len() != lion.poses.len() {
+        return Err(anyhow!("lion2cat / pose counts do not fit the meshes"));
+    }
+    Ok((cat, lion, map))
+}
+
+/// `cargo xtask deform-checks`: this group alone, printed as `name  value  tolerance  pass  detail`.
+pub(crate) fn run_alone() -> Result<()> {
+    let shared =
+        crate::shared::shared_dir().ok_or_else(|| anyhow!("no shared data (OPSURF_SHARED or ../shared)"))?;
+    let t0 = Instant::now();
+    let mut checks = Vec::new();
+    deformation(&shared, &mut checks);
+    let mut failed = 0;
+    for c in &checks {
+        failed += usize::from(!c.pass);
+        #[allow(clippy::print_stdout)]
+        {
+            println!(
+                "{}  {:.4e}  {:.1e}  {}  {}",
+                c.name,
+                c.value,
+                c.tolerance,
+                if c.pass { "ok" } else { "FAIL" },
+                c.detail
+            );
+        }
+    }
+    eprintln!("deform-checks: {} checks, {failed} failed, {:.0} s", checks.len(), t0.elapsed().as_secs_f64());
+    if failed > 0 {
+        return Err(anyhow!("{failed} deformation checks failed"));
+    }
+    Ok(())
+}
+
+/// The group.
+pub(crate) fn deformation(shared: &Path, checks: &mut Vec<Check>) {
+    let (cat, lion, map) = match load_all(shared) {
+        Ok(d) => d,
+        Err(e) => {
+            checks.push(Check::failed("deform: load cat / lion sequences", &e));
+            return;
+        }
+    };
+    let out_dir = match crate::shared::target_dir().map(|t| t.join("deform")) {
+        Ok(d) => d,
+        Err(e) => {
+            checks.push(Check::failed("deform: target directory", &e));
+            return;
+        }
+    };
+    if let Err(e) = std::fs::create_dir_all(&out_dir) {
+        checks.push(Check::failed("deform: create target/deform", &e.into()));
+        return;
+    }
+    match inference(&cat, &lion, &map) {
+        Ok(r) => {
+            let detail = r.detail;
+            checks.push(Check::measured(
+                "deform/§4.7: flip rate with / without the deformation term (ratio)",
+                r.flip[1] / r.flip[0].max(1e-12),
+                0.999,
+                format!("flip {:.4} → {:.4}; {detail}", r.flip[0], r.flip[1]),
+            ));
+            checks.push(Check::measured(
+                "deform/§4.7: mean geodesic error with / without the deformation term (ratio)",
+                r.error[1] / r.error[0].max(1e-12),
+                0.999,
+                format!("mean error {:.4} → {:.4}", r.error[0], r.error[1]),
+            ));
+        }
+        Err(e) => checks.push(Check::failed("deform/§4.7: map inference cat → lion", &e)),
+    }
+    match transfers(&cat, &lion, &map, &out_dir) {
+        Ok((ratio, detail)) => checks.push(Check::measured(
+            "deform/§4.6: cat → lion transfer, induced map: mean RMS(transferred)/RMS(rest) over poses",
+            ratio,
+            0.9,
+            detail,
+        )),
+        Err(e) => checks.push(Check::failed("deform/§4.6: cat → lion transfer", &e)),
+    }
+}
+
+/// Results of the map-inference experiment: [without, with] the deformation term.
+struct Inference {
+    flip: [f64; 2],
+    error: [f64; 2],
+    detail: String,
+}
+
+/// `S − W` for two operators of one `Deformable` (same sparsity pattern).
+fn difference(S: &SparseColMat<usize, f64>, W: &SparseColMat<usize, f64>) -> SparseColMat<usize, f64> {
+    let vals = S.val().iter().zip(W.val()).map(|(a, b)| a - b).collect();
+    SparseColMat::new(S.symbolic().to_owned().expect("pattern copy"), vals)
+}
+
+fn basis(mesh: &TriMesh, k: usize) -> Result<Basis> {
+    Ok(laplacian_basis(mesh, k, MassKind::Galerkin, &EigsOptions::default())?.0)
+}
+
+#[allow(clippy::too_many_lines)]
+fn inference(cat: &Sequence, lion: &Sequence, map: &[u32]) -> Result<Inference> {
+    let t0 = Instant::now();
+    // Unit-area shapes: the operators Φᵀ(S − W)Φ scale like 1/area.
+    let (s1, s2) = (1.0 / area(&cat.rest).sqrt(), 1.0 / area(&lion.rest).sqrt());
+    let (m1, m2) = (scaled(&cat.rest, s1)?, scaled(&lion.rest, s2)?);
+    let (b1, b2) = (basis(&m1, K_BASIS)?, basis(&m2, K_BASIS)?);
+    let (A1, A2) = (mass(&m1, MassKind::Galerkin), mass(&m2, MassKind::Galerkin));
+    let F1 = wks_auto(b1.evals(), b1.Phi(), 100, WksSampling::PyFm)?;
+    let F2 = wks_auto(b2.evals(), b2.Phi(), 100, WksSampling::PyFm)?;
+    let P1 = descriptor_coefficients(b1.Phi().subcols(0, K_FIT), A1.as_ref(), F1.as_ref())?;
+    let P2 = descriptor_coefficients(b2.Phi().subcols(0, K_FIT), A2.as_ref(), F2.as_ref())?;
+    let (d1, d2) = (Deformable::from_mesh(&m1)?, Deformable::from_mesh(&m2)?);
+    let (W1, W2) = (d1.stiffness(), d2.stiffness());
+    let mut ops = Vec::new();
+    for ((_, c), (_, l)) in cat.poses.iter().zip(&lion.poses) {
+        let pc: Vec<[f64; 3]> = c.positions().iter().map(|p| p.map(|v| v * s1)).collect();
+        let pl: Vec<[f64; 3]> = l.positions().iter().map(|p| p.map(|v| v * s2)).collect();
+        let Y = project(&difference(&d1.unified(&pc)?, &W1), b1.Phi().subcols(0, K_FIT))?;
+        let X = project(&difference(&d2.unified(&pl)?, &W2), b2.Phi().subcols(0, K_FIT))?;
+        ops.push((Y, X));
+    }
+    let op_refs: Vec<_> = ops.iter().map(|(Y, X)| (Y.as_ref(), X.as_ref())).collect();
+    let first = (b1.Phi()[(0, 0)] * b2.Phi()[(0, 0)]).signum();
+    let sb1 = ShapeBasis::from_basis(&b1, A1.as_ref())?;
+    let sb2 = ShapeBasis::from_basis(&b2, A2.as_ref())?;
+    let gt =
+        GroundTruth::new((0..map.len() as u32).collect(), map.to_vec(), m2.n_vertices(), m1.n_vertices())?;
+    let dist = SurfaceDistances::heat(&m1, &HeatOptions::default())?;
+    let mirror = mirror_map(&m1);
+    let mut flip = [0.0; 2];
+    let mut error = [0.0; 2];
+    let mut parts = Vec::new();
+    // β = 0 and BETA are checked; the others are reported (the sensitivity to β).
+    for (slot, beta) in [0.0, BETA, 0.1, 10.0].into_iter().enumerate() {
+        let config = DeformationFitConfig { deformation_weight: beta, ..DeformationFitConfig::default() };
+        let (C, info) = fit_with_deformations(
+            P1.as_ref(),
+            P2.as_ref(),
+            &b1.evals()[..K_FIT],
+            &b2.evals()[..K_FIT],
+            first,
+            if beta > 0.0 { &op_refs } else { &[] },
+            &config,
+        )?;
+        let fm = FunctionalMap::new(C)?;
+        let T = fmap_to_p2p(&fm, &sb1, &sb2, P2pMethod::Standard)?;
+        let sym = map_geodesic_errors(&T, &gt, &dist, Some(mirror.as_slice()))?;
+        let plain = map_geodesic_errors(&T, &gt, &dist, None)?;
+        let flip_rate = sym.n_mirror_closer as f64 / sym.errors.len().max(1) as f64;
+        if slot < 2 {
+            flip[slot] = flip_rate;
+            error[slot] = plain.mean;
+        }
+        // The same ZoomOut after both fits (reported, not checked).
+        let zo = ZoomOutConfig { k_max: K_BASIS, step: 5, ..ZoomOutConfig::default() };
+        let (_, Tz, _) = zoomout(&fm, &sb1, &sb2, &zo)?;
+        let symz = map_geodesic_errors(&Tz, &gt, &dist, Some(mirror.as_slice()))?;
+        let plainz = map_geodesic_errors(&Tz, &gt, &dist, None)?;
+        parts.push(format!(
+            "β = {beta}: flip {:.4}, mean {:.4}, median {:.4}, commutativity {:.3}; after ZoomOut {K_FIT}→{K_BASIS}: flip {:.4}, mean {:.4}",
+            flip_rate,
+            plain.mean,
+            plain.median,
+            info.relative_commutativity,
+            symz.n_mirror_closer as f64 / symz.errors.len().max(1) as f64,
+            plainz.mean
+        ));
+        eprintln!("deform: {}", parts[parts.len() - 1]);
+    }
+    parts.push(format!("k = {K_FIT}, {} pose pairs, {:.1} s", ops.len(), t0.elapsed().as_secs_f64()));
+    Ok(Inference { flip, error, detail: parts.join("; ") })
+}
+
+/// Procrustes RMS of `a` against `b` over √area(b).
+fn normalised_rms(a: &[[f64; 3]], b: &TriMesh) -> Result<f64> {
+    Ok(opsurf_reconstruct::procrustes(a, b.positions())?.rms / area(b).sqrt())
+}
+
+fn render(path: &Path, panels: &[(&str, &TriMesh)]) -> Result<()> {
+    use opsurf_viz::{Camera, Coloring, Image, RenderOptions, Rgb, Scene};
+    let options = RenderOptions {
+        width: 360,
+        height: 360,
+        camera: Camera { azimuth_deg: 60.0, ..Camera::default() },
+        ..RenderOptions::default()
+    };
+    let mut images = Vec::new();
+    for (i, (title, mesh)) in panels.iter().enumerate() {
+        let colour =
+            if i == 0 || i + 1 == panels.len() { Rgb([190, 190, 200]) } else { Rgb([200, 170, 130]) };
+        images.push(Scene::new(mesh, Coloring::Uniform(colour)).render(&options)?.with_title(
+            title,
+            2,
+            Rgb::WHITE,
+        )?);
+    }
+    Image::hstack(&images, 8, Rgb::WHITE)?.save_png(path)?;
+    Ok(())
+}
+
+fn transfers(cat: &Sequence, lion: &Sequence, map: &[u32], out_dir: &Path) -> Result<(f64, String)> {
+    let t0 = Instant::now();
+    let wanted: Option<Vec<String>> = match std::env::var("OPSURF_DEFORM_POSES") {
+        Ok(s) if s.trim() == "all" => None,
+        Ok(s) => Some(s.split(',').map(|p| p.trim().to_string()).collect()),
+        Err(_) => Some(DEFAULT_POSES.iter().map(|p| (*p).to_string()).collect()),
+    };
+    let k = K_TRANSFER;
+    // Control: C induced by lion2cat, Galerkin bases.
+    let (bM, bN) = (basis(&cat.rest, k)?, basis(&lion.rest, k)?);
+    let A_N = mass(&lion.rest, MassKind::Galerkin);
+    let APhi = A_N.as_ref() * bN.Phi();
+    let PhiM = bM.Phi();
+    let C_induced = Mat::from_fn(k, k, |a, b| {
+        (0..map.len()).map(|i| APhi[(i, a)] * PhiM[(map[i] as usize, b)]).sum::<f64>()
+    });
+    // opsurf: the pipeline between the rest shapes (cat = shape 1, lion = shape 2: C_12 = C_MN).
+    let res = match_shapes(&cat.rest, &lion.rest, &PipelineConfig::default(), &mut NoProgress)?;
+    let C_pipe = res.C_12.C_12().submatrix(0, 0, k, k).to_owned();
+    let maps = [
+        ("induced", PhiM.to_owned(), bN.Phi().to_owned(), C_induced),
+        (
+            "opsurf",
+            res.basis1.Phi().subcols(0, k).to_owned(),
+            res.basis2.Phi().subcols(0, k).to_owned(),
+            C_pipe,
+        ),
+    ];
+    let options = PoseTransferOptions::default();
+    let mut parts = Vec::new();
+    let mut ratios = Vec::new();
+    for ((name_c, pose_c), (name_l, pose_l)) in cat.poses.iter().zip(&lion.poses) {
+        let tag = name_c.trim_start_matches("cat-");
+        if wanted.as_ref().is_some_and(|w| !w.iter().any(|p| p == tag)) {
+            continue;
+        }
+        let rest_rms = normalised_rms(lion.rest.positions(), pose_l)?;
+        let mut results = Vec::new();
+        let mut line = format!("{name_l}: rest {rest_rms:.4}");
+        for (label, PM, PN, C) in &maps {
+            let t = Instant::now();
+            let out = transfer_pose(
+                &cat.rest,
+                pose_c,
+                &lion.rest,
+                PM.as_ref(),
+                PN.as_ref(),
+                C.as_ref(),
+                &options,
+                |_, _| {},
+            )?;
+            let rms = normalised_rms(&out.positions, pose_l)?;
+            if *label == "induced" {
+                ratios.push(rms / rest_rms);
+            }
+            let _ = write!(line, ", {label} {rms:.4} ({:.0} s)", t.elapsed().as_secs_f64());
+            results.push((label, lion.rest.with_positions(out.positions)?));
+        }
+        let panels: Vec<(&str, &TriMesh)> = std::iter::once(("cat pose", pose_c))
+            .chain(
+                results
+                    .iter()
+                    .map(|(l, m)| (if **l == "induced" { "via lion2cat" } else { "via opsurf fmap" }, m)),
+            )
+            .chain(std::iter::once(("expected lion", pose_l)))
+            .collect();
+        render(&out_dir.join(format!("transfer_{tag}.png")), &panels)?;
+        eprintln!("deform: {line}");
+        parts.push(line);
+    }
+    if ratios.is_empty() {
+        return Err(anyhow!("no pose selected (OPSURF_DEFORM_POSES)"));
+    }
+    let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
+    parts.push(format!(
+        "k = {k}, {} steps, {:.0} s; renders in {}",
+        options.steps,
+        t0.elapsed().as_secs_f64(),
+        out_dir.display()
+    ));
+    Ok((mean, parts.join("; ")))
+}

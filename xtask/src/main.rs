@@ -15,6 +15,7 @@
 
 mod bench;
 mod checks;
+mod checks_deform;
 mod checks_flow;
 mod checks_fmap;
 mod checks_learning;
@@ -42,6 +43,9 @@ enum Command {
     Bench(bench::Args),
     /// Evaluate the pyFM maps of the last `bench --peers` run and write xtask/peers/fmap_pyfm_results.json.
     FmapRecordPyfm,
+    /// The deformation group of verify alone (cat/lion map inference and pose transfer;
+    /// renders in target/deform).
+    DeformChecks,
     /// Vector-field flow experiments (symmetry blending, map improvement) with figures in target/flow.
     FlowExperiments {
         /// Small sizes (a few minutes).
@@ -58,6 +62,7 @@ fn main() {
         Command::Verify => verify::run(),
         Command::Bench(args) => bench::run(&args),
         Command::FmapRecordPyfm => checks_fmap::record_pyfm(),
+        Command::DeformChecks => checks_deform::run_alone(),
         Command::FlowExperiments { quick } => checks_flow::experiments(quick),
         Command::LearningReport => checks_learning::report(),
     };

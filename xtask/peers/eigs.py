@@ -6,7 +6,7 @@ tori of benches/lib.rs  <->  opsurf eigs_k100/<size>.
 
 Prints a JSON list of {peer, variant, compare, size, median_ns, runs} on stdout.
 
-Single-problem mode (next to `cargo run --release -p opsurf-spectral --example eigs_timing`):
+Single-problem mode (next to `cargo run --release -p opsurf-benches --example eigs_timing`):
 `python xtask/peers/eigs.py --mesh MESH|torus:50k|torus:200k -k 100 [--out-evals FILE]` times one
 eigsh call (no warm-up) on that mesh and prints one JSON object (wall time, peak resident memory
 of the process before and after the solve, in MiB).

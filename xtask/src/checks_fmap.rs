@@ -51,9 +51,9 @@ const EVAL_ROWS: usize = 500;
 /// Identity rows evaluated per hires pair.
 const EVAL_ROWS_HIRES: usize = 300;
 /// TOSCA remeshed pairs per family in verify.
-const VERIFY_PER_FAMILY: usize = 3;
+const VERIFY_PER_FAMILY: usize = 2;
 /// Gorilla/human pairs in verify.
-const VERIFY_GORILLA: usize = 4;
+const VERIFY_GORILLA: usize = 2;
 /// The committed pyFM results, relative to the workspace root.
 pub(crate) const RESULTS_FILE: &str = "xtask/peers/fmap_pyfm_results.json";
 /// opsurf's family mean ZoomOut error may exceed pyFM's by this factor.

@@ -576,7 +576,7 @@ fn run_model(
 fn evaluate(ev: &Evaluator, outcome: &Outcome) -> Result<Errors> {
     let mut stages = Vec::new();
     for (stage, T) in &outcome.stages {
-        stages.push(StageErrors { stage: *stage, summary: ev.summary(T)? });
+        stages.push(StageErrors { stage, summary: ev.summary(T)? });
     }
     let final_map = match stages.last() {
         Some(s) => s.summary.clone(),

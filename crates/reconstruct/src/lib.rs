@@ -98,8 +98,10 @@
 //!   address it ([`GlobalOptions`]): the Sobolev damping metric (default; the first setting
 //!   that moves the vertex error: 0.0293 → 0.0281 from three quarters of the way, σ = 1e-2),
 //!   the extrinsic difference form of the offset terms (default) and an ARAP prior
-//!   (`rigidity`, off by default). The full schedule k = 50, 100, 200 from the base has not
-//!   been measured with them.
+//!   (`rigidity`, off by default). From the base with σ = 1e-3 (same schedule): intrinsic
+//!   only 0.1172 → **0.0917**, intrinsic + offset (difference form) 0.1172 → 0.1123 — the
+//!   offset version does **not** beat the intrinsic one yet: its offset-R difference term stays
+//!   at 0.75 relative residual and dominates the cost. k = 100, 200 were not measured.
 //! * Tetrahedral meshes are not handled (W is not linear in squared lengths at fixed volumes).
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 

@@ -1,17 +1,15 @@
-//! The matching pipeline end to end ([`opsurf_fmap::match_shapes`] and `opsurf match`):
+//! The matching pipeline end to end ([`opsurf_fmap::match_shapes`]; the `opsurf match` binary is
+//! tested in `crates/cli/tests/match_cmd.rs`):
 //!
 //! * a mesh matched to itself gives `C_12 = I` (up to the solver) and the identity point map;
 //! * a mesh matched to a randomly permuted, rigidly moved copy gives `C_12 ≈ diag(±1)` (a
 //!   generic mesh has a simple spectrum, so eigenvectors agree up to sign) and exactly the
-//!   permutation as point map, in both directions;
-//! * `opsurf match` writes every promised file, with the documented directions.
+//!   permutation as point map, in both directions.
 
 use faer::Mat;
 use opsurf_fmap::{FitConfig, MatchResult, NoProgress, PipelineConfig, Stage, ZoomOutConfig, match_shapes};
 use opsurf_mesh_io::TriMesh;
 use opsurf_mesh_io::generate::perturbed_icosphere;
-use std::path::PathBuf;
-use std::process::Command;
 
 /// Small sizes so that the test runs in well under a second per pipeline (dense eigensolver).
 fn config() -> PipelineConfig {
@@ -168,135 +166,4 @@ fn inconsistent_sizes_are_errors_not_panics() {
     c.k_basis = 700; // more eigenpairs than the 642 vertices
     c.descriptor_k = 30;
     assert!(match_shapes(&mesh, &mesh, &c, &mut NoProgress).is_err());
-}
-
-/// The `opsurf` binary of this build profile, built on demand (integration tests of another
-/// package do not build it).
-fn opsurf_binary() -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable path");
-    let profile_dir = exe.parent().and_then(|d| d.parent()).expect("target/<profile>").to_path_buf();
-    let release = profile_dir.file_name().is_some_and(|n| n == "release");
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
-    let mut cmd = Command::new(cargo);
-    cmd.args(["build", "--quiet", "-p", "opsurf-cli", "--bin", "opsurf"]);
-    if release {
-        cmd.arg("--release");
-    }
-    let status = cmd.status().expect("cargo runs");
-    assert!(status.success(), "building opsurf failed");
-    profile_dir.join(format!("opsurf{}", std::env::consts::EXE_SUFFIX))
-}
-
-#[test]
-fn opsurf_match_writes_every_promised_file() {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fmap_pipeline_cli");
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    let mesh = mesh();
-    let perm = permutation(mesh.n_vertices(), 12345);
-    let copy = permuted_moved_copy(&mesh, &perm);
-    let source = dir.join("source.off");
-    let target = dir.join("target.off");
-    // SOURCE = the copy, TARGET = the original: map.txt line s must be perm[s].
-    opsurf_mesh_io::write(&source, &copy).expect("write source");
-    opsurf_mesh_io::write(&target, &mesh).expect("write target");
-    let gt = dir.join("gt.txt");
-    std::fs::write(&gt, perm.iter().map(|p| format!("{p}\n")).collect::<String>()).expect("gt");
-    let out = dir.join("result");
-    let bin = opsurf_binary();
-    let args = |extra: &[&str]| {
-        let mut a: Vec<String> = vec![
-            "match".into(),
-            source.display().to_string(),
-            target.display().to_string(),
-            "--out".into(),
-            out.display().to_string(),
-            "--k".into(),
-            "30".into(),
-            "--k-fit".into(),
-            "20".into(),
-            "--n-descriptors".into(),
-            "50".into(),
-            "--quiet".into(),
-        ];
-        a.extend(extra.iter().map(|s| (*s).to_owned()));
-        a
-    };
-    let run =
-        Command::new(&bin).args(args(&["--gt", gt.to_str().expect("utf-8"), "--samples", "50"])).output();
-    let run = run.expect("opsurf runs");
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    for file in [
-        "map.txt",
-        "map_target_to_source.txt",
-        "fmap.txt",
-        "fmap.npy",
-        "report.json",
-        "source_colored.ply",
-        "source_colored.glb",
-        "target_colored.ply",
-        "target_colored.glb",
-    ] {
-        let path = out.join(file);
-        assert!(path.metadata().is_ok_and(|m| m.len() > 0), "{file} missing or empty");
-    }
-    let map: Vec<u32> = std::fs::read_to_string(out.join("map.txt"))
-        .expect("map.txt")
-        .lines()
-        .map(|l| l.parse().expect("an index per line"))
-        .collect();
-    assert_eq!(map, perm, "map.txt is SOURCE → TARGET");
-    let fmap = std::fs::read_to_string(out.join("fmap.txt")).expect("fmap.txt");
-    let header = fmap.lines().next().expect("header");
-    assert!(header.starts_with("# C_12: 30 x 30") && header.contains("SOURCE"), "{header}");
-    assert_eq!(fmap.lines().count(), 31);
-    let npy = opsurf_mesh_io::npy::read_npy(out.join("fmap.npy")).expect("fmap.npy");
-    assert_eq!(npy.shape, [30, 30]);
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json"))
-            .expect("valid JSON");
-    let mean = report.pointer("/errors/final_map/mean").and_then(|v| v.as_f64()).expect("errors in report");
-    assert_eq!(mean, 0.0, "the exact permutation has zero error");
-    for key in ["bases", "descriptors", "fit", "zoomout", "pipeline_total"] {
-        assert!(
-            report.pointer(&format!("/timings_seconds/{key}")).and_then(|v| v.as_f64()).is_some(),
-            "{key}"
-        );
-    }
-    let target_colored = opsurf_mesh_io::read(out.join("target_colored.ply")).expect("readable ply");
-    assert_eq!(target_colored.n_vertices(), mesh.n_vertices());
-
-    // An existing DIR is refused without --force, and nothing is changed.
-    let again = Command::new(&bin).args(args(&[])).output().expect("opsurf runs");
-    assert!(!again.status.success());
-    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
-    // A failing run (k above the number of vertices) leaves no directory behind.
-    let bad = dir.join("bad");
-    let fail = Command::new(&bin)
-        .args(["match", source.to_str().expect("utf-8"), target.to_str().expect("utf-8"), "--out"])
-        .arg(&bad)
-        .args(["--k", "5000", "--quiet"])
-        .output()
-        .expect("opsurf runs");
-    assert!(!fail.status.success());
-    assert!(!bad.exists(), "a failed run left {} behind", bad.display());
-    let leftovers: Vec<_> = std::fs::read_dir(&dir)
-        .expect("dir")
-        .flatten()
-        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
-        .collect();
-    assert!(leftovers.is_empty(), "temporary directories left behind");
-
-    // opsurf eval agrees with report.json on the same map.
-    let eval = Command::new(&bin)
-        .args(["eval", out.join("map.txt").to_str().expect("utf-8"), "--source"])
-        .arg(&source)
-        .arg("--target")
-        .arg(&target)
-        .args(["--gt", gt.to_str().expect("utf-8"), "--samples", "50", "--json"])
-        .output()
-        .expect("opsurf runs");
-    assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
-    let text = String::from_utf8_lossy(&eval.stdout);
-    assert!(text.contains("\"mean\": 0.0"), "{text}");
 }

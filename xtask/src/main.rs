@@ -43,8 +43,8 @@ enum Command {
     Bench(bench::Args),
     /// Evaluate the pyFM maps of the last `bench --peers` run and write xtask/peers/fmap_pyfm_results.json.
     FmapRecordPyfm,
-    /// The deformation group of verify alone (cat/lion map inference and pose transfer;
-    /// renders in target/deform).
+    /// The deformation checks (cat/lion map inference and pose transfer; renders in
+    /// target/deform), kept out of `verify` until transfer reaches the lion poses.
     DeformChecks,
     /// Vector-field flow experiments (symmetry blending, map improvement) with figures in target/flow.
     FlowExperiments {

@@ -115,6 +115,8 @@ fn pick_shape(dir: &Path, given: Option<&str>) -> Result<String> {
     }
 }
 
+/// Reconstructs the shape from its operators, writes it and prints the report.
+#[allow(clippy::print_stdout)]
 pub(crate) fn run(args: &ReconstructArgs, quiet: bool) -> Result<()> {
     let start = Instant::now();
     let base =

@@ -137,8 +137,8 @@ pub use convert::{P2pMethod, fmap_to_p2p, p2p_to_fmap, p2p_to_fmap_lstsq};
 pub use error::{Error, Result};
 pub use fit::{CgIteration, FitConfig, FitInfo, FitSolver, LaplacianMask, Orientation, fit, fit_with_meshes};
 pub use pipeline::{
-    Event, MatchResult, NoProgress, PipelineConfig, PipelineInfo, Progress, Stage, StageTimings, match_shapes,
-    reverse_point_map,
+    Event, MatchResult, NoProgress, PipelineConfig, PipelineInfo, Progress, Stage, StageTimings,
+    match_shapes, reverse_point_map,
 };
 pub use precise::{PreciseConfig, PreciseInfo, PrecisePointMap, fmap_to_p2p_precise, p2p_to_fmap_precise};
 pub use refine::{

@@ -413,6 +413,12 @@ pub(crate) fn fmap_pipeline(shared: &Path, checks: &mut Vec<Check>) {
         Ok(mut c) => checks.append(&mut c),
         Err(e) => checks.push(Check::failed(name, &e)),
     }
+}
+
+/// The pair families (TOSCA remeshed, hires, gorilla/human) against thresholds and the recorded
+/// pyFM results: an extended group (`OPSURF_VERIFY_EXTENDED=1`), since it runs well over CI's
+/// per-group budget on two cores.
+pub(crate) fn fmap_families(shared: &Path, checks: &mut Vec<Check>) {
     match family_checks(shared) {
         Ok(mut c) => checks.append(&mut c),
         Err(e) => checks.push(Check::failed("fmap pipeline: pair families", &e)),

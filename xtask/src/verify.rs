@@ -62,9 +62,12 @@ pub(crate) fn run() -> Result<()> {
         );
     };
     let mut checks = Vec::new();
-    // `OPSURF_VERIFY_ONLY=text` runs only the groups whose name contains `text`.
+    // `OPSURF_VERIFY_ONLY=text` runs only the groups whose name contains `text`;
+    // `OPSURF_VERIFY_EXTENDED=1` adds the extended groups (long, or goals not yet met).
     let only = std::env::var("OPSURF_VERIFY_ONLY").ok();
-    for group in crate::checks::GROUPS {
+    let extended = std::env::var("OPSURF_VERIFY_EXTENDED").is_ok_and(|v| v == "1");
+    let extra: &[crate::checks::Group] = if extended { crate::checks::EXTENDED_GROUPS } else { &[] };
+    for group in crate::checks::GROUPS.iter().chain(extra) {
         if only.as_deref().is_some_and(|o| !group.name.contains(o)) {
             continue;
         }

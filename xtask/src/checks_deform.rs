@@ -40,7 +40,7 @@ use opsurf_spectral::descriptors::{WksSampling, wks_auto};
 use opsurf_spectral::geodesic::HeatOptions;
 use opsurf_spectral::{Basis, EigsOptions, laplacian_basis};
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 /// Basis functions of the map-inference experiment (bases, descriptors) and of the fit.
@@ -66,26 +66,7 @@ struct Sequence {
 }
 
 fn load_sequence(shared: &Path, folder: &str, reference: &str) -> Result<Sequence> {
-    let dir = shared.join("data/sequences").join(folder);
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .with_context(|| format!("reading {}", dir.display()))?
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|e| e == "obj"))
-        .collect();
-    files.sort();
-    let mut rest = None;
-    let mut poses = Vec::new();
-    for f in files {
-        let name = f.file_stem().and_then(|s| s.to_str()).unwrap_or_default().to_string();
-        let mesh = opsurf_mesh_io::read(&f).with_context(|| format!("loading {}", f.display()))?;
-        if name == reference {
-            rest = Some(mesh);
-        } else {
-            poses.push((name, mesh));
-        }
-    }
-    let rest = rest.ok_or_else(|| anyhow!("no {reference}.obj in {}", dir.display()))?;
+    let (rest, poses) = crate::checks_reconstruct::load_sequence(shared, folder, reference)?;
     Ok(Sequence { rest, poses })
 }
 

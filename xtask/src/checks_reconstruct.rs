@@ -31,7 +31,11 @@ const FULL_TOLERANCE: f64 = 1e-9;
 const LENGTH_TOLERANCE: f64 = 1e-6;
 
 /// Loads the reference and the poses of a sequence (sorted by file name).
-fn load_sequence(shared: &Path, folder: &str, reference: &str) -> Result<(TriMesh, Vec<(String, TriMesh)>)> {
+pub(crate) fn load_sequence(
+    shared: &Path,
+    folder: &str,
+    reference: &str,
+) -> Result<(TriMesh, Vec<(String, TriMesh)>)> {
     let dir = shared.join("data/sequences").join(folder);
     let mut files: Vec<_> = std::fs::read_dir(&dir)
         .with_context(|| format!("reading {}", dir.display()))?

@@ -1,23 +1,8 @@
 //! End-to-end tests of the `opsurf` binary: real processes, real files, exit codes and messages.
 
+mod common;
+use common::{opsurf, scratch, stderr};
 use std::path::PathBuf;
-use std::process::{Command, Output};
-
-fn opsurf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_opsurf")).args(args).output().expect("the opsurf binary runs")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-/// A fresh scratch directory under cargo's target directory.
-fn scratch(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch directory");
-    dir
-}
 
 #[test]
 fn generate_writes_readable_meshes_in_every_format() {

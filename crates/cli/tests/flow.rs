@@ -1,23 +1,8 @@
 //! End-to-end tests of `opsurf flow`: a self-map of an icosphere from the identity with
 //! C* = I (nothing to do), towards a rotated map, and malformed inputs.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
-
-fn opsurf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_opsurf")).args(args).output().expect("the opsurf binary runs")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch directory");
-    dir
-}
+mod common;
+use common::{opsurf, scratch, stderr};
 
 fn s(p: &std::path::Path) -> &str {
     p.to_str().expect("utf-8 path")

@@ -3,6 +3,8 @@
 //! file formats, the model it writes (against the library run on the same data), and malformed
 //! inputs.
 
+mod common;
+use common::{opsurf, stderr};
 use opsurf_learning::{
     Correspondences, DescriptorRecipe, LearnConfig, MatchOptions, Model, PairProblem, PreparedShape,
     TrainConfig, WeightedConfig, learn, match_with_model,
@@ -11,18 +13,9 @@ use opsurf_mesh_io::TriMesh;
 use opsurf_mesh_io::generate::perturbed_icosphere;
 use opsurf_spectral::EigsOptions;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 const BASIS: usize = 24;
 const K: usize = 12;
-
-fn opsurf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_opsurf")).args(args).output().expect("the opsurf binary runs")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
 
 fn scratch(name: &str) -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);

@@ -3,24 +3,10 @@
 //! and C = diag(±1) expected), a twisted copy (small error, eval agrees with the report),
 //! matching with a learned model, and malformed inputs.
 
+mod common;
+use common::{opsurf, scratch, stderr};
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn opsurf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_opsurf")).args(args).output().expect("the opsurf binary runs")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch directory");
-    dir
-}
+use std::path::Path;
 
 fn s(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")

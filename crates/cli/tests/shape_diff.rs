@@ -1,19 +1,8 @@
 //! End-to-end tests of `opsurf shape-diff`: files written, their contents, and errors.
 
+mod common;
+use common::{opsurf, scratch};
 use opsurf_mesh_io::generate::perturbed_icosphere;
-use std::path::PathBuf;
-use std::process::{Command, Output};
-
-fn opsurf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_opsurf")).args(args).output().expect("the opsurf binary runs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch directory");
-    dir
-}
 
 #[test]
 fn shape_diff_writes_operators_shape_space_and_plot() {

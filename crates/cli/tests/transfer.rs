@@ -1,20 +1,10 @@
 //! End-to-end tests of `opsurf transfer`: a pose transferred to a relabelled copy through a
 //! vertex map, the report and render, the pipeline map, and errors.
 
+mod common;
+use common::{opsurf, scratch};
 use opsurf_mesh_io::generate::perturbed_icosphere;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn opsurf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_opsurf")).args(args).output().expect("the opsurf binary runs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch directory");
-    dir
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().expect("utf-8")

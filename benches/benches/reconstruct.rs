@@ -8,7 +8,8 @@
 //!   offset, fixed 3 LM iterations per level) on a perturbed icosphere (642 vertices; 2562 in
 //!   full mode) for k = 10, 20 (40 in full mode).
 //!
-//! `OPSURF_BENCH_QUICK=1`: 5k only for the full-basis solves, 642 vertices, k ≤ 20. The basis
+//! `OPSURF_BENCH_QUICK=1`: 5k only for the full-basis solves, no truncated solves, 642
+//! vertices, k ≤ 20. The basis
 //! computation and the operators are set up outside the timed loop.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
@@ -91,7 +92,9 @@ fn full_basis(c: &mut Criterion) {
                 black_box(r.squared_lengths[0])
             });
         });
-        if name == "5k" {
+        // The truncated solves take tens of seconds per iteration at 5k (LSQR iterations in the
+        // thousands): full mode only.
+        if name == "5k" && !quick {
             let (basis, _) =
                 laplacian_basis(&mesh, 40, MassKind::Galerkin, &EigsOptions::default()).expect("basis");
             for k in [20, 40] {
@@ -168,7 +171,7 @@ fn global(c: &mut Criterion) {
             ];
             let opts = GlobalOptions {
                 levels: vec![k],
-                lm: LmOptions { max_iterations: 3, max_cg: 30, cg_tol: 1e-6, ..LmOptions::default() },
+                lm: LmOptions { max_iterations: 3, max_cg: 30, ..GlobalOptions::default().lm },
                 ..GlobalOptions::default()
             };
             // Checksum: the energy decreases.

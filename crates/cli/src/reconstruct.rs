@@ -191,7 +191,12 @@ pub(crate) fn run(args: &ReconstructArgs, quiet: bool) -> Result<()> {
         .collect();
     let options = GlobalOptions {
         levels: args.levels.clone(),
-        lm: LmOptions { max_iterations: args.iterations, max_cg: 50, cg_tol: 1e-5, ..LmOptions::default() },
+        lm: LmOptions {
+            max_iterations: args.iterations,
+            max_cg: 50,
+            cg_tol: 1e-5,
+            ..GlobalOptions::default().lm
+        },
         ..GlobalOptions::default()
     };
     let spinner = Spinner::new(quiet, format!("reconstructing {stem}: n = {}, k = {k}", base.n_vertices()));

@@ -50,7 +50,9 @@ pub struct OperatorTerm<'a> {
 pub struct GlobalOptions {
     /// The k schedule (each ≤ the terms' K); empty (default): `K/4, K/2, K` (those ≥ 5).
     pub levels: Vec<usize>,
-    /// Levenberg–Marquardt options per level.
+    /// Levenberg–Marquardt options per level (default: 30 iterations, 60 CG steps at tolerance
+    /// 1e-6, initial damping 0.1·‖J‖²_P — the start is far from the solution, where the
+    /// Gauss–Newton model overestimates the decrease and smaller dampings are rejected).
     pub lm: LmOptions,
     /// Match each offset term as an *extrinsic difference*: `Yᵀ(O(X_t) − O(X))Y ≈ O*_t − O*`,
     /// against the intrinsic term of the same kind and the same basis, weighted by
@@ -82,7 +84,13 @@ impl Default for GlobalOptions {
     fn default() -> Self {
         Self {
             levels: Vec::new(),
-            lm: LmOptions { max_iterations: 30, max_cg: 60, cg_tol: 1e-6, ..LmOptions::default() },
+            lm: LmOptions {
+                max_iterations: 30,
+                max_cg: 60,
+                cg_tol: 1e-6,
+                lambda0: 1e-1,
+                ..LmOptions::default()
+            },
             extrinsic_difference: true,
             term_weights: Vec::new(),
             rigidity: Vec::new(),

@@ -116,6 +116,35 @@ fn cg(
     (x, it)
 }
 
+/// Estimate of the largest μ of `JᵀJ v = μ P v` (‖J‖² in the metric P), the scale of the
+/// initial damping: [`POWER_STEPS`] steps of the power iteration `v ← P⁻¹JᵀJ v` from a fixed
+/// probe, so it is deterministic. A single Rayleigh quotient of a rough probe is not enough:
+/// with a Sobolev metric a rough vector has a large P-norm and a small `‖Jv‖`, so it
+/// underestimates the scale by orders of magnitude and the first steps are all rejected.
+fn largest_curvature(lin: &dyn Linearized, metric: Option<&dyn Metric>, n: usize) -> f64 {
+    let mut v: Vec<f64> = (0..n).map(|i| ((i * 7919 % 1013) as f64 / 1013.0) - 0.5).collect();
+    let mut mu = 0.0f64;
+    for _ in 0..POWER_STEPS {
+        let Pv = metric.map_or_else(|| v.clone(), |m| m.apply(&v));
+        let vPv = dot(&v, &Pv);
+        if !(vPv > 0.0) {
+            break;
+        }
+        let JtJv = lin.jtr(&lin.jv(&v));
+        mu = mu.max(dot(&v, &JtJv) / vPv);
+        let next = metric.map_or_else(|| JtJv.clone(), |m| m.solve(&JtJv));
+        let norm = dot(&next, &next).sqrt();
+        if !(norm > 0.0 && norm.is_finite()) {
+            break;
+        }
+        v = next.into_iter().map(|x| x / norm).collect();
+    }
+    mu.max(f64::MIN_POSITIVE)
+}
+
+/// Power-iteration steps of the damping scale estimate.
+const POWER_STEPS: usize = 8;
+
 /// Minimises `½‖r(p)‖²` from `p0`; `linearize(p)` returns r and J at p, and `progress`
 /// receives (iteration, cost) after each accepted step.
 pub(crate) fn levenberg_marquardt<'a, L: Linearized + 'a>(
@@ -130,12 +159,7 @@ pub(crate) fn levenberg_marquardt<'a, L: Linearized + 'a>(
     let mut info = LmInfo { evaluations: 1, ..LmInfo::default() };
     let mut cost = 0.5 * dot(lin.residual(), lin.residual());
     info.initial_cost = cost;
-    // ‖J‖² estimate from a deterministic probe.
-    let n = p.len();
-    let probe: Vec<f64> = (0..n).map(|i| ((i * 7919 % 1013) as f64 / 1013.0) - 0.5).collect();
-    let jp = lin.jv(&probe);
-    let pp = metric.map_or_else(|| dot(&probe, &probe), |m| dot(&probe, &m.apply(&probe)));
-    let jnorm2 = (dot(&jp, &jp) / pp.max(f64::MIN_POSITIVE)).max(f64::MIN_POSITIVE);
+    let jnorm2 = largest_curvature(&lin, metric, p.len());
     let mut lambda = options.lambda0 * jnorm2;
     let mut nu = 2.0;
     let g0 = {

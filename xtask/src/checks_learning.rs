@@ -30,11 +30,15 @@
 //!   (`Φ_S(y) ≈ Φ_R(x) X_iᵀ` for a near-orthogonal X_i); the residual acts on the left here,
 //!   while H (and so Y) measures it on the right;
 //! * `training error at x`: the mean error of method (c) at the same row on the training
-//!   pairs (an empirical score: if it does not predict the held-out error, no score on R can).
+//!   pairs (an empirical score: if it does not predict the held-out error, no score on R can);
+//! * `model confidence (measured)`: the confidence the model carries
+//!   ([`opsurf_learning::confidence`]: the same training errors, heat-kernel averaged on R,
+//!   `ē / (ē + e(x))`), as `opsurf learn` stores it and `opsurf match --model` reports it.
 //!
 //! The spec's confidence does not predict the error on these data (see the learning crate's
-//! limitations), so the check is on the empirical score (Spearman ≥ 0.2), and the spectral
-//! scores are reported in its detail.
+//! limitations), so the check is on the model's measured confidence (Spearman ≤ −0.2), and the
+//! other scores are reported in its detail. `OPSURF_CONFIDENCE_SMOOTHING=τ` overrides the
+//! smoothing of the measured confidence (for experiments).
 //!
 //! The report (means, curves, weights, correlations) goes to `target/learning/report.json`, the
 //! figures (SVG and PNG) to `target/learning/<family>_{weights,curves,confidence,loss}.*`.
@@ -44,9 +48,9 @@ use anyhow::{Context, Result};
 use faer::{Mat, MatRef};
 use opsurf_fmap::eval::{SurfaceDistances, geodesic_errors};
 use opsurf_learning::{
-    Correspondences, DescriptorRecipe, LearnConfig, PairProblem, PreparedShape, Refinement, TrainConfig,
-    WeightedConfig, learn, loss_and_gradient, point_confidence, reduced_point_map, refine, stable_subspace,
-    training_residuals, weighted_fmap,
+    ConfidenceOptions, Correspondences, DescriptorRecipe, LearnConfig, PairProblem, PointConfidence,
+    PreparedShape, Refinement, TrainConfig, WeightedConfig, learn, loss_and_gradient, point_confidence,
+    reduced_point_map, refine, stable_subspace, training_residuals, weighted_fmap,
 };
 use opsurf_spectral::EigsOptions;
 use opsurf_spectral::geodesic::HeatOptions;
@@ -107,12 +111,13 @@ const METHODS: [&str; 7] = [
 
 /// The per-point scores compared with the per-point error (module docs), and the sign of the
 /// correlation a reliable score gives.
-const SCORES: [(&str, f64); 5] = [
+const SCORES: [(&str, f64); 6] = [
     ("confidence (fraction in Y, spec)", -1.0),
     ("predicted error (H)", 1.0),
     ("predicted error (H, in Y)", 1.0),
     ("predicted query error", 1.0),
     ("training error at x", 1.0),
+    ("model confidence (measured)", -1.0),
 ];
 
 /// Methods whose per-point errors are correlated with the scores.
@@ -160,6 +165,11 @@ struct FamilyReport {
     /// Spearman of the held-out error of learned+subspace between the test pairs, row by row
     /// (mean over pairs of pairs): how reproducible the per-point error is at all.
     test_pair_error_spearman: f64,
+    /// The model's measured confidence: smoothing time t, vertices that fell back to the mean,
+    /// mean training error of the subspace maps.
+    confidence_t: f64,
+    confidence_floored: usize,
+    confidence_training_error: f64,
     seconds: f64,
 }
 
@@ -282,8 +292,8 @@ fn figures(out: &Path, slug: &str, r: &FamilyReport, conf: &[f64], err_subspace:
     save(&curves, "curves", 900, 650)?;
     // Confidence against error (learned+subspace), one point per row.
     let scatter = Plot {
-        title: format!("{}: confidence vs error, rho {:.2}", r.family, r.correlations[0].spearman[1].1),
-        x_label: "confidence (fraction of the delta at x in Y)".into(),
+        title: format!("{}: confidence vs error, rho {:.2}", r.family, r.correlations[5].spearman[1].1),
+        x_label: "model confidence at x (measured on the training pairs)".into(),
         y_label: "error of learned+subspace".into(),
         series: vec![Series::scatter("", conf.iter().zip(err_subspace).map(|(&c, &e)| [c, e]).collect())],
         ..Plot::default()
@@ -334,15 +344,27 @@ fn run_family(shared: &Path, family: &Family) -> Result<(FamilyReport, PointData
         let (s, vts) = prepare(name)?;
         let gt = Correspondences::from_rows(&ref_vts, &vts)?;
         train_pairs.push(PairProblem::new(&reference, &s, K_FMAP, K_FMAP, Some(&gt))?);
-        train_shapes.push((s, vts));
+        train_shapes.push((s, vts, gt));
     }
     let weighted = WeightedConfig::default();
     let config = LearnConfig {
         train: TrainConfig { weighted, max_iterations: 200, restarts: 3, ..TrainConfig::default() },
         subspace_dim: Some(SUBSPACE),
     };
-    let (model, info, subspace) =
+    let (mut model, info, subspace) =
         learn(&train_pairs, Some(&reference), &recipe, BASIS, &config, &mut |_| {})?;
+    let training: Vec<_> = train_shapes.iter().map(|(s, _, gt)| (s, gt)).collect();
+    let confidence_options = ConfidenceOptions {
+        smoothing: std::env::var("OPSURF_CONFIDENCE_SMOOTHING")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(ConfidenceOptions::default().smoothing),
+        ..ConfidenceOptions::default()
+    };
+    let confidence_info = model.measure_confidence(&ref_mesh, &reference, &training, &confidence_options)?;
+    let measured = PointConfidence::from_expected_error(
+        model.subspace.as_ref().and_then(|s| s.expected_error.clone()).context("no expected error")?,
+    );
     let subspace = subspace.context("no subspace")?;
     let p = recipe.n_descriptors();
     let uniform = vec![1.0 / p as f64; p];
@@ -407,7 +429,7 @@ fn run_family(shared: &Path, family: &Family) -> Result<(FamilyReport, PointData
             push(T, &vts);
         }
     }
-    for ((s, vts), pair) in train_shapes.iter().zip(&train_pairs) {
+    for ((s, vts, _), pair) in train_shapes.iter().zip(&train_pairs) {
         let Cl = weighted_fmap(pair, &model.weights, &weighted)?;
         push(&reduced_point_map(Cl.as_ref(), Phi_R, s.basis.Phi(), Some(Y))?, vts);
     }
@@ -450,8 +472,14 @@ fn run_family(shared: &Path, family: &Family) -> Result<(FamilyReport, PointData
         (0..n_test).flat_map(|_| ref_vts.iter().map(|&x| score[x as usize])).collect()
     };
     let train_score: Vec<f64> = (0..n_test).flat_map(|_| train_mean_at_row.iter().copied()).collect();
-    let score_values =
-        [at_rows(&confidence), at_rows(&pred_H), at_rows(&pred_HY), at_rows(&pred_query), train_score];
+    let score_values = [
+        at_rows(&confidence),
+        at_rows(&pred_H),
+        at_rows(&pred_HY),
+        at_rows(&pred_query),
+        train_score,
+        at_rows(&measured.confidence),
+    ];
     let correlations = SCORES
         .iter()
         .zip(&score_values)
@@ -492,9 +520,12 @@ fn run_family(shared: &Path, family: &Family) -> Result<(FamilyReport, PointData
         curves,
         correlations,
         test_pair_error_spearman: mean(&between),
+        confidence_t: confidence_info.t,
+        confidence_floored: confidence_info.n_floored,
+        confidence_training_error: confidence_info.mean_training_error,
         seconds: start.elapsed().as_secs_f64(),
     };
-    let points = PointData { confidence: score_values[0].clone(), error_subspace: per_method[2].clone() };
+    let points = PointData { confidence: score_values[5].clone(), error_subspace: per_method[2].clone() };
     Ok((report, points))
 }
 
@@ -572,26 +603,24 @@ pub(crate) fn learning(shared: &Path, checks: &mut Vec<Check>) {
                 r.geodesics, r.rows_per_pair, r.seconds
             ),
         ));
-        // The spec's confidence (§4.4 [D]) is reported; the check is on the empirical
-        // per-point score, the one that does predict the held-out error (module docs).
+        // The spec's confidence (§4.4 [D]) and the spectral scores are reported; the check is
+        // on the model's measured confidence, the one that predicts the held-out error (module
+        // docs).
         let others = r
             .correlations
             .iter()
-            .take(4)
+            .take(5)
             .map(|c| format!("{} {:+.3}", c.score, c.spearman[1].1))
             .collect::<Vec<_>>()
             .join(", ");
         checks.push(Check::measured(
-            format!(
-                "learning {}: −Spearman(training error at x, held-out error of learned+subspace)",
-                r.family
-            ),
-            -r.correlations[4].spearman[1].1,
+            format!("learning {}: Spearman(model confidence, held-out error of learned+subspace)", r.family),
+            r.correlations[5].spearman[1].1,
             -0.2,
             format!(
-                "spectral scores (confidence reliable if < 0, predicted errors if > 0): {others}; \
-                 error between test pairs {:+.3}",
-                r.test_pair_error_spearman
+                "other scores (confidences reliable if < 0, predicted errors if > 0): {others}; \
+                 error between test pairs {:+.3}; smoothing t = {:.3e}, {} vertices at the mean",
+                r.test_pair_error_spearman, r.confidence_t, r.confidence_floored
             ),
         ));
         if let Ok(out) = &out {

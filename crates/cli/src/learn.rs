@@ -9,15 +9,17 @@
 //! * `A.off A.vts B.off B.vts`: explicit paths (relative to the pairs file), `.vts` files being
 //!   1-based vertex lists whose rows r correspond.
 //!
-//! When every pair has the same shape 1, the stable subspace is learned on it (`--subspace D`).
+//! When every pair has the same shape 1, the stable subspace is learned on it (`--subspace D`),
+//! and the confidence of the subspace maps is measured on the training pairs and stored with it
+//! (`opsurf match --model` then writes `confidence.txt`).
 //! The learned model is used by `opsurf_learning::match_with_model`.
 
 use crate::progress::Spinner;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use opsurf_learning::{
-    Correspondences, DescriptorRecipe, LearnConfig, Optimizer, PairProblem, PreparedShape, TrainConfig,
-    WeightedConfig, learn,
+    ConfidenceOptions, Correspondences, DescriptorRecipe, LearnConfig, Optimizer, PairProblem, PreparedShape,
+    TrainConfig, WeightedConfig, learn,
 };
 use opsurf_spectral::EigsOptions;
 use std::path::{Path, PathBuf};
@@ -185,7 +187,7 @@ pub(crate) fn run(args: &LearnArgs, quiet: bool) -> Result<()> {
         subspace_dim: (args.subspace > 0).then_some(args.subspace),
     };
     let restarts = args.restarts;
-    let (model, info, _) = learn(&pairs, reference, &recipe, args.basis, &config, &mut |p| {
+    let (mut model, info, _) = learn(&pairs, reference, &recipe, args.basis, &config, &mut |p| {
         say(format!(
             "training: restart {}/{restarts}, iteration {}, loss {:.6e}",
             p.restart + 1,
@@ -193,6 +195,22 @@ pub(crate) fn run(args: &LearnArgs, quiet: bool) -> Result<()> {
             p.loss
         ));
     })?;
+    let confidence = match reference {
+        Some(r) if model.subspace.is_some() => {
+            let path = &cache[index_pairs[0].0].0;
+            say(format!("confidence on {}", path.display()));
+            let mesh =
+                opsurf_mesh_io::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+            let training: Vec<(&PreparedShape, &Correspondences)> =
+                index_pairs.iter().map(|(_, j, gt)| (&cache[*j].1, gt)).collect();
+            Some(
+                model
+                    .measure_confidence(&mesh, r, &training, &ConfidenceOptions::default())
+                    .context("measuring the confidence of the subspace maps")?,
+            )
+        }
+        _ => None,
+    };
     spinner.finish();
     model.save(&args.out)?;
     if !quiet {
@@ -202,10 +220,15 @@ pub(crate) fn run(args: &LearnArgs, quiet: bool) -> Result<()> {
             recipe.n_descriptors(),
             info.uniform_loss,
             info.final_loss,
-            if model.subspace.is_some() {
-                ", with stable subspace"
+            if let Some(c) = &confidence {
+                format!(
+                    ", with stable subspace and confidence (mean training error {:.4} of sqrt(area))",
+                    c.mean_training_error
+                )
+            } else if model.subspace.is_some() {
+                ", with stable subspace".to_owned()
             } else {
-                ", no subspace (pairs do not share shape 1)"
+                ", no subspace (pairs do not share shape 1)".to_owned()
             },
             args.out.display()
         );

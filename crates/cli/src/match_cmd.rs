@@ -8,7 +8,10 @@
 //! With `--model model.json` (written by `opsurf learn`) the map is instead the learned
 //! weighted map of [`opsurf_learning::match_with_model`], read in the model's stable subspace
 //! when the TARGET is the model's reference shape, then refined by dense ZoomOut from its
-//! leading `--zoomout-k0` (default 20) block to `--k` (at most the model's basis size).
+//! leading `--zoomout-k0` (default 20) block to `--k` (at most the model's basis size). When
+//! the stable subspace is used and the model carries a measured confidence (`opsurf learn`
+//! stores one), `confidence.txt` holds one value in (0, 1] per SOURCE vertex: the model's
+//! confidence at its matched TARGET vertex (½ at an average point; [`opsurf_learning::confidence`]).
 //!
 //! # Directions
 //!
@@ -196,6 +199,8 @@ struct Outcome {
     energies: Value,
     eigensolver_max_residual: Option<[f64; 2]>,
     total_seconds: f64,
+    /// With a model that carries a measured confidence: one value in (0, 1] per SOURCE vertex.
+    confidence: Option<Vec<f64>>,
 }
 
 /// Runs the matching job and writes DIR.
@@ -485,6 +490,7 @@ fn pipeline_outcome(
         energies,
         eigensolver_max_residual: Some([info.eigs[0].max_residual, info.eigs[1].max_residual]),
         total_seconds: t.total,
+        confidence: None,
     })
 }
 
@@ -545,6 +551,7 @@ fn run_model(
         "n_descriptors": model.weights.len(),
         "subspace_used": info.subspace_used,
         "subspace_fallback": info.subspace_fallback,
+        "confidence": info.confidence.is_some(),
         "zoomout": refinement.is_some(),
         "zoomout_k0": refinement.map(|r| r.k0),
         "zoomout_k_max": refinement.map(|r| r.zoomout.k_max),
@@ -570,6 +577,7 @@ fn run_model(
         energies: json!({}),
         eigensolver_max_residual: None,
         total_seconds: total,
+        confidence: info.confidence,
     })
 }
 
@@ -641,6 +649,14 @@ fn write_outputs(
     let T_12 = &outcome.T_12;
     write_map(&dir.join("map_target_to_source.txt"), T_12)?;
     files.push("map_target_to_source.txt".to_owned());
+    if let Some(confidence) = &outcome.confidence {
+        let mut w = std::io::BufWriter::new(std::fs::File::create(dir.join("confidence.txt"))?);
+        for c in confidence {
+            writeln!(w, "{c:.6}")?;
+        }
+        w.flush()?;
+        files.push("confidence.txt".to_owned());
+    }
 
     let C = outcome.C_12.as_ref();
     let (k2, k1) = C.shape();

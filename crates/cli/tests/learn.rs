@@ -120,6 +120,10 @@ fn learn_writes_the_model_of_the_library() {
     assert!(model.training.final_loss <= model.training.uniform_loss);
     let sub = model.subspace.as_ref().expect("the pairs share shape 1: a subspace");
     assert_eq!(sub.Y.len(), 6);
+    let e = sub.expected_error.as_ref().expect("the confidence measured on the training pairs");
+    assert_eq!(e.len(), 162);
+    assert!(e.iter().all(|&v| v.is_finite() && v >= 0.0));
+    assert!(err.contains("and confidence (mean training error"), "{err}");
 
     // The CLI adds no numerics: the library on the same files gives the same model.
     let (reference_model, r) = library_model(&dir, "ref", &["s1", "s2"]);
@@ -139,6 +143,9 @@ fn learn_writes_the_model_of_the_library() {
     let (T_21, info) = match_with_model(&model, &r, &s3, &MatchOptions::default()).expect("match");
     assert!(info.subspace_used, "{:?}", info.subspace_fallback);
     assert_eq!((T_21.n2(), T_21.n1()), (162, 162));
+    let confidence = info.confidence.expect("a model with a measured confidence reports it");
+    assert_eq!(confidence.len(), 162);
+    assert!(confidence.iter().all(|&c| c > 0.0 && c <= 1.0));
 
     // Deterministic: a second run writes the same file.
     let again = dir.join("again.json");

@@ -287,6 +287,16 @@ fn match_with_a_learned_model() {
     let mean = r["errors"]["final_map"]["mean"].as_f64().expect("mean");
     assert!(mean < 0.05, "learned-model map error {mean}");
     assert_eq!(read_indices(&res.join("map.txt")).len(), gt.len());
+    // The model carries the confidence measured on its training pairs: one value in (0, 1] per
+    // SOURCE vertex.
+    assert_eq!(r["settings"]["confidence"].as_bool(), Some(true));
+    let confidence: Vec<f64> = std::fs::read_to_string(res.join("confidence.txt"))
+        .expect("confidence.txt")
+        .lines()
+        .map(|l| l.parse().expect("a number per line"))
+        .collect();
+    assert_eq!(confidence.len(), gt.len());
+    assert!(confidence.iter().all(|&c| c > 0.0 && c <= 1.0), "confidence outside (0, 1]");
 }
 
 #[test]

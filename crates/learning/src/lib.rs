@@ -32,7 +32,14 @@
 //!
 //! **Stable subspace** ([`subspace`], spec §4.4): the d eigenvectors Y of
 //! `H = (1/m) Σ_i E_iᵀ E_i`, `E_i = C_i(w*) − X_i`, with the smallest eigenvalues (the error
-//! spectrum); the confidence of x ∈ R is `‖Φ_R(x) Y‖² / ‖Φ_R(x)‖²`.
+//! spectrum). The spec's confidence of x ∈ R, `‖Φ_R(x) Y‖² / ‖Φ_R(x)‖²`, is
+//! [`point_confidence`].
+//!
+//! **Confidence** ([`confidence`]): the per-point confidence the model carries is measured, not
+//! predicted: the subspace maps of the training pairs are evaluated against their ground truth,
+//! their geodesic errors are heat-kernel averaged on R into an expected error `e(x)`, and the
+//! confidence is `ē / (ē + e(x))`. It predicts the held-out error where the spectral fraction
+//! does not (see the limitations below).
 //!
 //! **Test maps** ([`matching`], spec §4.5): `T_21(y) = argmin_x ‖Φ_S(y) C Y − Φ_R(x) Y‖`, then
 //! optionally ZoomOut in the full basis. [`match_with_model`] does all of it from a saved
@@ -103,17 +110,20 @@
 //! * On near-isometric pairs (TOSCA cat) the loss `‖C(w) − X‖²` drives the simplex weights onto
 //!   one or two descriptors (the Laplacian term then shapes most of C); `ρ ‖w‖²` spreads them
 //!   but changed the held-out error little in our runs.
-//! * The per-point confidence `‖Φ_R(x) Y‖² / ‖Φ_R(x)‖²` does not predict the per-point error on
-//!   held-out pairs (`cargo xtask learning-report`, every ground-truth row, error of learned
-//!   weights + subspace): Spearman −0.01 on TOSCA cat, −0.18 on gorilla/human. Scores built from
-//!   the error spectrum (the Rayleigh quotient of `H` at the spectral delta, in full or in Y)
-//!   are not consistently better (+0.21 / −0.18 for the one in Y, where > 0 is right), while
-//!   the mean training error at the same reference point does predict it (+0.51 / +0.40); the
-//!   per-point error itself agrees between two held-out pairs only to +0.36 / +0.30.
+//! * The spec's per-point confidence `‖Φ_R(x) Y‖² / ‖Φ_R(x)‖²` does not predict the per-point
+//!   error on held-out pairs (`cargo xtask learning-report`, every ground-truth row, error of
+//!   learned weights + subspace): Spearman −0.01 on TOSCA cat, −0.18 on gorilla/human. Scores
+//!   built from the error spectrum (the Rayleigh quotient of `H` at the spectral delta, in full
+//!   or in Y) are not consistently better (+0.21 / −0.18 for the one in Y, where > 0 is right),
+//!   while the training errors at the same reference point do predict it (+0.51 / +0.40 raw):
+//!   hence the measured confidence of [`confidence`], whose figures verify reports. The
+//!   per-point error itself agrees between two held-out pairs only to +0.36 / +0.30, a ceiling
+//!   for any score on R.
 //! * Ground-truth maps from sparse correspondences are fitted by unweighted least squares on the
 //!   corresponded vertices.
 
 pub mod bank;
+pub mod confidence;
 mod error;
 pub mod ground_truth;
 pub mod matching;
@@ -123,6 +133,9 @@ pub mod train;
 pub mod weighted;
 
 pub use bank::{DescriptorRecipe, PreparedShape};
+pub use confidence::{
+    ConfidenceInfo, ConfidenceOptions, PointConfidence, TrainingObservation, training_confidence,
+};
 pub use error::{Error, Result};
 pub use ground_truth::Correspondences;
 pub use matching::{MatchInfo, MatchOptions, Refinement, match_with_model, reduced_point_map, refine};

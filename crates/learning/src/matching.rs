@@ -17,6 +17,7 @@ use opsurf_fmap::nn::nearest_neighbors;
 use opsurf_fmap::{FunctionalMap, PointMap, ZoomOutConfig, p2p_to_fmap, zoomout};
 
 use crate::bank::PreparedShape;
+use crate::confidence::PointConfidence;
 use crate::model::Model;
 use crate::weighted::{PairProblem, weighted_fmap};
 use crate::{Error, Result};
@@ -134,6 +135,10 @@ pub struct MatchInfo {
     pub unrefined: PointMap,
     /// The refined functional map (k_max × k_max), when refined.
     pub refined_fmap: Option<FunctionalMap>,
+    /// The confidence of each vertex y of shape 2, `confidence[T_21(y)]` of the model's
+    /// measured confidence on the reference ([`crate::confidence`]), when the subspace was used
+    /// and the model carries its expected errors ([`Model::measure_confidence`]).
+    pub confidence: Option<Vec<f64>>,
 }
 
 /// Matches shape 2 to shape 1 with a learned model: the weighted map `C_12(w*)` (k2 × k1 of the
@@ -193,8 +198,13 @@ pub fn match_with_model(
         }
         None => (T.clone(), None),
     };
+    let confidence = match (&Y, model.subspace.as_ref().and_then(|s| s.expected_error.as_ref())) {
+        (Some(_), Some(e)) => Some(PointConfidence::from_expected_error(e.clone()).pull_back(&T_final)?),
+        _ => None,
+    };
     let info = MatchInfo {
         C_12: C,
+        confidence,
         subspace_used: Y.is_some(),
         subspace_fallback: fallback,
         unrefined: T,

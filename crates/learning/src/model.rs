@@ -15,7 +15,8 @@
 //!   "weights": [w_1, …, w_p],   // on the simplex
 //!   "subspace": null | {
 //!     "Y": [[…k1…], …d columns…], "error_spectrum": [σ_1², …, σ_k1²],
-//!     "reference": { "n_vertices": n, "area": a, "Lambda": [λ_1 … λ_k1] }
+//!     "reference": { "n_vertices": n, "area": a, "Lambda": [λ_1 … λ_k1] },
+//!     "expected_error": null | [e(x) for each of the n vertices of the reference]
 //!   },
 //!   "training": { "n_pairs": m, "uniform_loss": L(1/p), "final_loss": L(w*) }
 //! }
@@ -100,6 +101,10 @@ pub struct SubspaceRecord {
     pub error_spectrum: Vec<f64>,
     /// The reference the subspace lives on.
     pub reference: ReferenceFingerprint,
+    /// The expected error `e(x)` of the subspace maps at each vertex of the reference
+    /// ([`crate::training_confidence`]), if measured; absent in older files.
+    #[serde(default)]
+    pub expected_error: Option<Vec<f64>>,
 }
 
 impl SubspaceRecord {
@@ -227,6 +232,7 @@ pub fn learn(
             Y: (0..s.dim()).map(|j| s.Y.col(j).iter().copied().collect()).collect(),
             error_spectrum: s.error_spectrum.clone(),
             reference: reference.clone(),
+            expected_error: None,
         }),
         training: TrainingSummary {
             n_pairs: pairs.len(),
@@ -278,6 +284,18 @@ impl Model {
             s.matrix(self.k1)?;
             if s.Y.iter().flatten().chain(&s.error_spectrum).any(|v| !v.is_finite()) {
                 return bad("non-finite entry in the subspace".to_string());
+            }
+            if let Some(e) = &s.expected_error {
+                if e.len() != s.reference.n_vertices {
+                    return bad(format!(
+                        "{} expected errors for a reference of {} vertices",
+                        e.len(),
+                        s.reference.n_vertices
+                    ));
+                }
+                if let Some(i) = e.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+                    return bad(format!("expected error {i} is {} (must be finite and ≥ 0)", e[i]));
+                }
             }
         }
         Ok(())

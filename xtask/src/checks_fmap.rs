@@ -9,8 +9,10 @@
 //! non-isometric pairs (the first [`VERIFY_GORILLA`]). Directions as `opsurf match`: shape 1 =
 //! TARGET (the second name), shape 2 = SOURCE, `T_21` = SOURCE → TARGET.
 //!
-//! Errors: mean √area-normalised exact geodesic error on the TARGET over evenly strided
-//! ground-truth rows ([`EVAL_ROWS`] `.vts` rows, or [`EVAL_ROWS_HIRES`] vertices of the identity
+//! Errors: mean √area-normalised geodesic error on the TARGET (heat-method distances from one
+//! prefactored solver per target, far cheaper per source than exact polyhedral distances on
+//! the hires meshes; the method's bias, a few per cent, is the same for both libraries' maps)
+//! over evenly strided ground-truth rows ([`EVAL_ROWS`] `.vts` rows, or [`EVAL_ROWS_HIRES`] vertices of the identity
 //! on hires). Flip rate: the fraction of rows whose image is closer (Euclidean, on the TARGET)
 //! to the mirrored truth (`.sym.vts`, or `.sym` on hires) than to the truth; none for gorilla.
 //! Both libraries' maps go through this same evaluator.
@@ -42,6 +44,7 @@ use opsurf_fmap::{
     match_shapes,
 };
 use opsurf_mesh_io::TriMesh;
+use opsurf_spectral::geodesic::HeatOptions;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -214,7 +217,7 @@ impl Loaded {
                 (truth, mirror)
             }
         };
-        let distances = SurfaceDistances::exact(&target)?;
+        let distances = SurfaceDistances::heat(&target, &HeatOptions::default())?;
         Ok(Self { source, target, truth, mirror, distances })
     }
 
@@ -390,7 +393,7 @@ pub(crate) fn record_pyfm() -> Result<()> {
         threads: record["threads"].as_str().unwrap_or("?").to_owned(),
         settings: record["settings"].clone(),
         evaluation: format!(
-            "opsurf's evaluator (xtask/src/checks_fmap.rs): exact geodesics on the target, sqrt(area)-normalised, \
+            "opsurf's evaluator (xtask/src/checks_fmap.rs): heat-method geodesics on the target, sqrt(area)-normalised, \
              {EVAL_ROWS} strided .vts rows ({EVAL_ROWS_HIRES} identity rows on hires); flip rate against the mirrored truth"
         ),
         pairs: out,

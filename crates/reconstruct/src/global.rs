@@ -13,6 +13,7 @@
 use crate::error::{Error, Result};
 use crate::geom::Geometry;
 use crate::gn::{Linearized, LmInfo, LmOptions, Metric, levenberg_marquardt};
+use crate::procrustes::kabsch_rotation;
 use crate::topology::{Topology, project, sub, symmetrize};
 use faer::Side;
 use faer::linalg::solvers::Solve;
@@ -200,26 +201,10 @@ impl Rigidity<'_> {
     }
 }
 
-/// The rotation R maximising `tr(R H)`-alignment `argmin Σ ‖d − R r‖²` for `H = Σ r dᵀ`
-/// (Kabsch: `R = V diag(1, 1, ±1) Uᵀ` from `H = U Σ Vᵀ`).
+/// The per-vertex rotation `argmin_R Σ ‖d − R r‖²` for `H = Σ r dᵀ` (the Kabsch rotation of
+/// [`crate::procrustes`]); the identity if the 3 × 3 SVD fails.
 fn rotation_of(h: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    let H = Mat::from_fn(3, 3, |p, q| h[p][q]);
-    let Ok(svd) = H.svd() else {
-        return [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    };
-    let (U, V) = (svd.U(), svd.V());
-    let VU = V * U.transpose();
-    let det = VU[(0, 0)] * (VU[(1, 1)] * VU[(2, 2)] - VU[(1, 2)] * VU[(2, 1)])
-        - VU[(0, 1)] * (VU[(1, 0)] * VU[(2, 2)] - VU[(1, 2)] * VU[(2, 0)])
-        + VU[(0, 2)] * (VU[(1, 0)] * VU[(2, 1)] - VU[(1, 1)] * VU[(2, 0)]);
-    let s = [1.0, 1.0, if det < 0.0 { -1.0 } else { 1.0 }];
-    let mut R = [[0.0; 3]; 3];
-    for p in 0..3 {
-        for q in 0..3 {
-            R[p][q] = (0..3).map(|c| V[(p, c)] * s[c] * U[(q, c)]).sum();
-        }
-    }
-    R
+    kabsch_rotation(h).unwrap_or([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
 }
 
 /// The Sobolev metric `(L + σI) ⊗ I₃` on interleaved xyz parameters.

@@ -49,32 +49,19 @@ pub fn procrustes(x: &[[f64; 3]], y: &[[f64; 3]]) -> Result<Alignment> {
         m
     };
     let (mx, my) = (mean(x), mean(y));
-    let mut H = Mat::<f64>::zeros(3, 3);
+    let mut H = [[0.0; 3]; 3];
     for (a, b) in x.iter().zip(y) {
         for i in 0..3 {
             for j in 0..3 {
-                H[(i, j)] += (a[i] - mx[i]) * (b[j] - my[j]);
+                H[i][j] += (a[i] - mx[i]) * (b[j] - my[j]);
             }
         }
     }
-    let svd = H.svd().map_err(|_| Error::InvalidParameter {
+    let R = kabsch_rotation(&H).ok_or(Error::InvalidParameter {
         name: "points",
         value: n,
         reason: "3 x 3 svd failed",
     })?;
-    let (U, V) = (svd.U(), svd.V());
-    // R = V diag(1, 1, d) Uᵀ with d = sign det(V Uᵀ).
-    let VU = V * U.transpose();
-    let det = VU[(0, 0)] * (VU[(1, 1)] * VU[(2, 2)] - VU[(1, 2)] * VU[(2, 1)])
-        - VU[(0, 1)] * (VU[(1, 0)] * VU[(2, 2)] - VU[(1, 2)] * VU[(2, 0)])
-        + VU[(0, 2)] * (VU[(1, 0)] * VU[(2, 1)] - VU[(1, 1)] * VU[(2, 0)]);
-    let s = [1.0, 1.0, if det < 0.0 { -1.0 } else { 1.0 }];
-    let mut R = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            R[i][j] = (0..3).map(|k| V[(i, k)] * s[k] * U[(j, k)]).sum();
-        }
-    }
     let mut b = my;
     for i in 0..3 {
         for j in 0..3 {
@@ -92,4 +79,25 @@ pub fn procrustes(x: &[[f64; 3]], y: &[[f64; 3]]) -> Result<Alignment> {
         max = max.max(d.sqrt());
     }
     Ok(Alignment { rotation: R, translation: b, aligned, rms: (sq / n).sqrt(), max })
+}
+
+/// The rotation maximising `tr(R H)` for a cross-covariance `H = Σ_i x_i y_iᵀ`, i.e.
+/// `argmin_R Σ_i ‖y_i − R x_i‖²` (Kabsch: `R = V diag(1, 1, ±1) Uᵀ` from `H = U Σ Vᵀ`, the sign
+/// making det R = +1). `None` when the 3 × 3 SVD fails.
+pub(crate) fn kabsch_rotation(h: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    let H = Mat::from_fn(3, 3, |p, q| h[p][q]);
+    let svd = H.svd().ok()?;
+    let (U, V) = (svd.U(), svd.V());
+    let VU = V * U.transpose();
+    let det = VU[(0, 0)] * (VU[(1, 1)] * VU[(2, 2)] - VU[(1, 2)] * VU[(2, 1)])
+        - VU[(0, 1)] * (VU[(1, 0)] * VU[(2, 2)] - VU[(1, 2)] * VU[(2, 0)])
+        + VU[(0, 2)] * (VU[(1, 0)] * VU[(2, 1)] - VU[(1, 1)] * VU[(2, 0)]);
+    let s = [1.0, 1.0, if det < 0.0 { -1.0 } else { 1.0 }];
+    let mut R = [[0.0; 3]; 3];
+    for p in 0..3 {
+        for q in 0..3 {
+            R[p][q] = (0..3).map(|c| V[(p, c)] * s[c] * U[(q, c)]).sum();
+        }
+    }
+    Some(R)
 }

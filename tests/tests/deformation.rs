@@ -18,20 +18,7 @@ use opsurf_reconstruct::deform::{
 use opsurf_shape_diff::deform::project;
 use opsurf_shape_diff::{BasisOperators, Deformable};
 use opsurf_spectral::{Basis, EigsOptions, laplacian_basis};
-
-fn rand_vec(len: usize, seed: u64) -> Vec<f64> {
-    let mut s = seed;
-    (0..len)
-        .map(|_| {
-            s = s.wrapping_add(0x9e37_79b9_7f4a_7c15);
-            let mut z = s;
-            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-            z ^= z >> 31;
-            (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-        })
-        .collect()
-}
+use opsurf_test_support::{rand_points, rand_vec};
 
 fn basis(mesh: &TriMesh, k: usize) -> Basis {
     laplacian_basis(mesh, k, MassKind::Galerkin, &EigsOptions::default()).unwrap().0
@@ -50,7 +37,7 @@ fn rel_mod_rigid(X: &[[f64; 3]], a: &[[f64; 3]], b: &[[f64; 3]], part: RigidPart
 fn full_basis_recovery_is_exact_modulo_rigid_motion() {
     let mesh = perturbed_icosphere(1, 0.15, 3);
     let s = Deformable::from_mesh(&mesh).unwrap();
-    let U: Vec<[f64; 3]> = rand_vec(3 * s.n_vertices(), 7).chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let U = rand_points(s.n_vertices(), 7);
     let D = s.infinitesimal(&U).unwrap();
     let (R, info) =
         recover_full(s.linear_map().as_ref(), &s.values(&D).unwrap(), None, &FullOptions::default()).unwrap();

@@ -39,6 +39,7 @@ use opsurf_shape_diff::deform::project;
 use opsurf_spectral::descriptors::{WksSampling, wks_auto};
 use opsurf_spectral::geodesic::HeatOptions;
 use opsurf_spectral::{Basis, EigsOptions, laplacian_basis};
+use opsurf_test_support::{Sequence, load_sequence};
 use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
@@ -58,17 +59,6 @@ const BETA: f64 = 0.1;
 const K_TRANSFER: usize = 60;
 /// Poses transferred by default (the verify budget); `OPSURF_DEFORM_POSES=all` runs all 9.
 const DEFAULT_POSES: &[&str] = &["01", "05"];
-
-/// A sequence: its reference and its poses, sorted by name.
-struct Sequence {
-    rest: TriMesh,
-    poses: Vec<(String, TriMesh)>,
-}
-
-fn load_sequence(shared: &Path, folder: &str, reference: &str) -> Result<Sequence> {
-    let (rest, poses) = crate::checks_reconstruct::load_sequence(shared, folder, reference)?;
-    Ok(Sequence { rest, poses })
-}
 
 fn area(mesh: &TriMesh) -> f64 {
     face_areas(mesh).iter().sum()
@@ -103,7 +93,7 @@ fn load_all(shared: &Path) -> Result<(Sequence, Sequence, Vec<u32>)> {
     let lion = load_sequence(shared, "lion_poses", "lion-reference")?;
     let path = shared.join("data/nonisometric/sumner_lion_cat/lion2cat.txt");
     let map = opsurf_mesh_io::corres::read_dense_map(&path).with_context(|| format!("{}", path.display()))?;
-    if map.len() != lion.rest.n_vertices() || cat.poses.len() != lion.poses.len() {
+    if map.len() != lion.reference.n_vertices() || cat.poses.len() != lion.poses.len() {
         return Err(anyhow!("lion2cat / pose counts do not fit the meshes"));
     }
     Ok((cat, lion, map))
@@ -208,8 +198,8 @@ fn basis(mesh: &TriMesh, k: usize) -> Result<Basis> {
 fn inference(cat: &Sequence, lion: &Sequence, map: &[u32]) -> Result<Inference> {
     let t0 = Instant::now();
     // Unit-area shapes: the operators Φᵀ(S − W)Φ scale like 1/area.
-    let (s1, s2) = (1.0 / area(&cat.rest).sqrt(), 1.0 / area(&lion.rest).sqrt());
-    let (m1, m2) = (scaled(&cat.rest, s1)?, scaled(&lion.rest, s2)?);
+    let (s1, s2) = (1.0 / area(&cat.reference).sqrt(), 1.0 / area(&lion.reference).sqrt());
+    let (m1, m2) = (scaled(&cat.reference, s1)?, scaled(&lion.reference, s2)?);
     let (b1, b2) = (basis(&m1, K_BASIS)?, basis(&m2, K_BASIS)?);
     let (A1, A2) = (mass(&m1, MassKind::Galerkin), mass(&m2, MassKind::Galerkin));
     let F1 = wks_auto(b1.evals(), b1.Phi(), 100, WksSampling::PyFm)?;
@@ -314,15 +304,15 @@ fn transfers(cat: &Sequence, lion: &Sequence, map: &[u32], out_dir: &Path) -> Re
     };
     let k = K_TRANSFER;
     // Control: C induced by lion2cat, Galerkin bases.
-    let (bM, bN) = (basis(&cat.rest, k)?, basis(&lion.rest, k)?);
-    let A_N = mass(&lion.rest, MassKind::Galerkin);
+    let (bM, bN) = (basis(&cat.reference, k)?, basis(&lion.reference, k)?);
+    let A_N = mass(&lion.reference, MassKind::Galerkin);
     let APhi = A_N.as_ref() * bN.Phi();
     let PhiM = bM.Phi();
     let C_induced = Mat::from_fn(k, k, |a, b| {
         (0..map.len()).map(|i| APhi[(i, a)] * PhiM[(map[i] as usize, b)]).sum::<f64>()
     });
     // opsurf: the pipeline between the rest shapes (cat = shape 1, lion = shape 2: C_12 = C_MN).
-    let res = match_shapes(&cat.rest, &lion.rest, &PipelineConfig::default(), &mut NoProgress)?;
+    let res = match_shapes(&cat.reference, &lion.reference, &PipelineConfig::default(), &mut NoProgress)?;
     let C_pipe = res.C_12.C_12().submatrix(0, 0, k, k).to_owned();
     let maps = [
         ("induced", PhiM.to_owned(), bN.Phi().to_owned(), C_induced),
@@ -341,15 +331,15 @@ fn transfers(cat: &Sequence, lion: &Sequence, map: &[u32], out_dir: &Path) -> Re
         if wanted.as_ref().is_some_and(|w| !w.iter().any(|p| p == tag)) {
             continue;
         }
-        let rest_rms = normalised_rms(lion.rest.positions(), pose_l)?;
+        let rest_rms = normalised_rms(lion.reference.positions(), pose_l)?;
         let mut results = Vec::new();
         let mut line = format!("{name_l}: rest {rest_rms:.4}");
         for (label, PM, PN, C) in &maps {
             let t = Instant::now();
             let out = transfer_pose(
-                &cat.rest,
+                &cat.reference,
                 pose_c,
-                &lion.rest,
+                &lion.reference,
                 PM.as_ref(),
                 PN.as_ref(),
                 C.as_ref(),
@@ -361,7 +351,7 @@ fn transfers(cat: &Sequence, lion: &Sequence, map: &[u32], out_dir: &Path) -> Re
                 ratios.push(rms / rest_rms);
             }
             let _ = write!(line, ", {label} {rms:.4} ({:.0} s)", t.elapsed().as_secs_f64());
-            results.push((label, lion.rest.with_positions(out.positions)?));
+            results.push((label, lion.reference.with_positions(out.positions)?));
         }
         let panels: Vec<(&str, &TriMesh)> = std::iter::once(("cat pose", pose_c))
             .chain(

@@ -9,19 +9,12 @@
 //! `crates/reconstruct/tests/sequences.rs`).
 
 use crate::verify::Check;
-use anyhow::{Context, Result, anyhow};
+use anyhow::Result;
 use opsurf_fem_operators::{MassKind, mass, stiffness};
-use opsurf_mesh_io::TriMesh;
 use opsurf_reconstruct::{ConformalKind, FullOperator, LsqOptions, Topology, recover_areas, recover_lengths};
+use opsurf_test_support::{SEQUENCES, load_sequence};
 use std::path::Path;
 use std::time::Instant;
-
-/// The sequences: folder and the reference file-name marker.
-const SEQUENCES: &[(&str, &str)] = &[
-    ("horse_gallop", "horse-gallop-0001"),
-    ("cat_poses", "cat-reference"),
-    ("lion_poses", "lion-reference"),
-];
 
 /// Tolerance of (a) on the relative area error (the 1e-9).
 const FULL_TOLERANCE: f64 = 1e-9;
@@ -29,35 +22,6 @@ const FULL_TOLERANCE: f64 = 1e-9;
 /// only 6.2e-7 (every other pose ≤ 1e-12): a known gap, not yet investigated, reported here
 /// rather than hidden.
 const LENGTH_TOLERANCE: f64 = 1e-6;
-
-/// Loads the reference and the poses of a sequence (sorted by file name).
-pub(crate) fn load_sequence(
-    shared: &Path,
-    folder: &str,
-    reference: &str,
-) -> Result<(TriMesh, Vec<(String, TriMesh)>)> {
-    let dir = shared.join("data/sequences").join(folder);
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .with_context(|| format!("reading {}", dir.display()))?
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|e| e == "obj"))
-        .collect();
-    files.sort();
-    let mut base = None;
-    let mut poses = Vec::new();
-    for f in files {
-        let name = f.file_stem().and_then(|s| s.to_str()).unwrap_or_default().to_string();
-        let mesh = opsurf_mesh_io::read(&f).with_context(|| format!("loading {}", f.display()))?;
-        if name == reference {
-            base = Some(mesh);
-        } else {
-            poses.push((name, mesh));
-        }
-    }
-    let base = base.ok_or_else(|| anyhow!("no {reference}.obj in {}", dir.display()))?;
-    Ok((base, poses))
-}
 
 fn max_rel(a: &[f64], b: &[f64]) -> f64 {
     let m = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -89,7 +53,8 @@ pub(crate) fn full_basis(shared: &Path, checks: &mut Vec<Check>) {
 }
 
 fn full_basis_sequence(shared: &Path, folder: &str, reference: &str) -> Result<(f64, f64, String)> {
-    let (base, poses) = load_sequence(shared, folder, reference)?;
+    let seq = load_sequence(shared, folder, reference)?;
+    let (base, poses) = (seq.reference, seq.poses);
     let topo = Topology::new(base.n_vertices(), base.faces())?;
     let (mut worst_areas, mut worst_lengths) = (0.0_f64, 0.0_f64);
     let mut parts = Vec::new();

@@ -21,20 +21,14 @@ use faer::Mat;
 use opsurf_mesh_io::TriMesh;
 use opsurf_shape_diff::collection::{CollectionAnalysis, CollectionOptions, analyse};
 use opsurf_shape_diff::dense::relative_frobenius;
+use opsurf_test_support::{SEQUENCES, load_sequence};
 use opsurf_viz::{Mark, Plot, Series};
 use std::path::{Path, PathBuf};
-
-/// `(sequence folder, base file)`.
-const SEQUENCES: &[(&str, &str)] = &[
-    ("horse_gallop", "horse-gallop-0001.obj"),
-    ("cat_poses", "cat-reference.obj"),
-    ("lion_poses", "lion-reference.obj"),
-];
 
 /// Basis size of the checks.
 const K: usize = 100;
 
-/// The group: every sequence of [`SEQUENCES`].
+/// The group: every sequence of [`SEQUENCES`] (reference pose as the base).
 pub(crate) fn sequences(shared: &Path, checks: &mut Vec<Check>) {
     for &(folder, base) in SEQUENCES {
         if let Err(e) = sequence(shared, folder, base, checks) {
@@ -50,23 +44,13 @@ fn rigid(p: [f64; 3]) -> [f64; 3] {
 
 /// Loads the base and the poses (sorted file names), analyses them, appends the checks.
 fn sequence(shared: &Path, folder: &str, base_name: &str, checks: &mut Vec<Check>) -> Result<()> {
-    let dir = shared.join("data").join("sequences").join(folder);
-    let base =
-        opsurf_mesh_io::read(dir.join(base_name)).with_context(|| format!("loading {folder}/{base_name}"))?;
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .with_context(|| format!("listing {}", dir.display()))?
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| {
-            p.extension().is_some_and(|e| e == "obj") && p.file_name().is_some_and(|f| f != base_name)
-        })
-        .collect();
-    files.sort();
-    let mut shapes: Vec<TriMesh> = Vec::with_capacity(files.len() + 2);
+    let seq = load_sequence(shared, folder, base_name)?;
+    let base = seq.reference;
+    let mut shapes: Vec<TriMesh> = Vec::with_capacity(seq.poses.len() + 2);
     let mut names: Vec<String> = Vec::new();
-    for f in &files {
-        shapes.push(opsurf_mesh_io::read(f).with_context(|| format!("loading {}", f.display()))?);
-        names.push(f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default());
+    for (name, mesh) in seq.poses {
+        shapes.push(mesh);
+        names.push(name);
     }
     let n_poses = shapes.len();
     let moved = shapes[0].with_positions(shapes[0].positions().iter().map(|&p| rigid(p)).collect())?;
@@ -82,7 +66,7 @@ fn sequence(shared: &Path, folder: &str, base_name: &str, checks: &mut Vec<Check
         base.n_vertices()
     );
     push_checks(&label, &base, &shapes, n_poses, &out, checks);
-    let base_label = base_name.trim_end_matches(".obj").rsplit('-').next().unwrap_or(base_name).to_owned();
+    let base_label = base_name.rsplit('-').next().unwrap_or(base_name).to_owned();
     match plot(folder, base_label, &names, n_poses, &out) {
         Ok(path) => eprintln!("verify: shape space plot {}", path.display()),
         Err(e) => checks.push(Check::failed(format!("{label}: shape-space plot"), &e)),

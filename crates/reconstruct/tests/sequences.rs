@@ -8,17 +8,18 @@
 #![allow(clippy::unwrap_used, clippy::needless_range_loop)]
 
 use opsurf_fem_operators::{MassKind, mass, stiffness};
-use opsurf_mesh_io::TriMesh;
 use opsurf_reconstruct::{
     ConformalKind, FullOperator, GlobalOptions, LmOptions, LsqOptions, OperatorTerm, TermKind, Topology,
     offset_positions, procrustes, reconstruct, recover_areas, recover_lengths, truncated_operators,
 };
 use opsurf_spectral::{EigsOptions, laplacian_basis};
-use opsurf_test_support::shared_dir;
+use opsurf_test_support::{SEQUENCES, Sequence, load_sequence, shared_dir};
 
-fn load(folder: &str, file: &str) -> Option<TriMesh> {
-    let path = shared_dir()?.join("data/sequences").join(folder).join(file);
-    opsurf_mesh_io::read(&path).ok()
+/// The sequence in `folder` of the shared data, `None` (the test skips) without shared data.
+fn load(folder: &str) -> Option<Sequence> {
+    let shared = shared_dir()?;
+    let &(_, reference) = SEQUENCES.iter().find(|s| s.0 == folder).unwrap();
+    Some(load_sequence(&shared, folder, reference).unwrap())
 }
 
 fn max_rel(a: &[f64], b: &[f64]) -> f64 {
@@ -28,21 +29,19 @@ fn max_rel(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn full_basis_recovery_of_a_lion_and_a_horse_pose() {
-    for (folder, reference, pose) in [
-        ("lion_poses", "lion-reference.obj", "lion-05.obj"),
-        ("horse_gallop", "horse-gallop-0001.obj", "horse-gallop-0013.obj"),
-    ] {
-        let (Some(base), Some(target)) = (load(folder, reference), load(folder, pose)) else {
+    for (folder, pose) in [("lion_poses", "lion-05"), ("horse_gallop", "horse-gallop-0013")] {
+        let Some(seq) = load(folder) else {
             eprintln!("skipping: no shared data for {folder}");
             return;
         };
+        let (base, target) = (&seq.reference, seq.pose(pose).unwrap());
         let topo = Topology::new(base.n_vertices(), base.faces()).unwrap();
-        let (A_N, W_N) = (mass(&target, MassKind::Galerkin), stiffness(&target));
-        let ra = recover_areas(&topo, &base, FullOperator::Numerator(A_N.as_ref()), &LsqOptions::default())
+        let (A_N, W_N) = (mass(target, MassKind::Galerkin), stiffness(target));
+        let ra = recover_areas(&topo, base, FullOperator::Numerator(A_N.as_ref()), &LsqOptions::default())
             .unwrap();
         let rl = recover_lengths(
             &topo,
-            &base,
+            base,
             &ra.areas,
             FullOperator::Numerator(W_N.as_ref()),
             ConformalKind::L2,
@@ -62,32 +61,24 @@ fn full_basis_recovery_of_every_pose() {
         eprintln!("skipping: set RUN_SLOW_TESTS=1");
         return;
     }
-    let Some(dir) = shared_dir().map(|d| d.join("data/sequences")) else {
+    let Some(shared) = shared_dir() else {
         eprintln!("skipping: no shared data");
         return;
     };
-    for (folder, reference) in [
-        ("horse_gallop", "horse-gallop-0001.obj"),
-        ("cat_poses", "cat-reference.obj"),
-        ("lion_poses", "lion-reference.obj"),
-    ] {
-        let base = load(folder, reference).unwrap();
+    for &(folder, reference) in SEQUENCES {
+        let seq = load_sequence(&shared, folder, reference).unwrap();
+        let base = &seq.reference;
         let topo = Topology::new(base.n_vertices(), base.faces()).unwrap();
-        let mut files: Vec<_> =
-            std::fs::read_dir(dir.join(folder)).unwrap().flatten().map(|e| e.path()).collect();
-        files.sort();
         let (mut worst, mut count) = (0.0f64, 0);
         let t0 = std::time::Instant::now();
-        for f in files.iter().filter(|f| f.extension().is_some_and(|e| e == "obj") && !f.ends_with(reference))
-        {
-            let target = opsurf_mesh_io::read(f).unwrap();
-            let (A_N, W_N) = (mass(&target, MassKind::Galerkin), stiffness(&target));
+        for (name, target) in &seq.poses {
+            let (A_N, W_N) = (mass(target, MassKind::Galerkin), stiffness(target));
             let ra =
-                recover_areas(&topo, &base, FullOperator::Numerator(A_N.as_ref()), &LsqOptions::default())
+                recover_areas(&topo, base, FullOperator::Numerator(A_N.as_ref()), &LsqOptions::default())
                     .unwrap();
             let rl = recover_lengths(
                 &topo,
-                &base,
+                base,
                 &ra.areas,
                 FullOperator::Numerator(W_N.as_ref()),
                 ConformalKind::L2,
@@ -101,7 +92,7 @@ fn full_basis_recovery_of_every_pose() {
             if ea.max(el) > 1e-10 {
                 eprintln!(
                     "  {}: areas {ea:.2e} (null {}, ratio {:.1e}, {} steps) lengths {el:.2e} (null {}, ratio {:.1e}, {} steps, residual {:.1e})",
-                    f.display(),
+                    name,
                     ra.info.null_dim,
                     ra.info.sigma_ratio,
                     ra.info.refinements,
@@ -130,22 +121,19 @@ fn truncated_reconstruction_on_poses_lowers_energy() {
         .ok()
         .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
         .unwrap_or_else(|| vec![50]);
-    let cases = [
-        ("horse_gallop", "horse-gallop-0001.obj", "horse-gallop-0010.obj"),
-        ("cat_poses", "cat-reference.obj", "cat-03.obj"),
-        ("lion_poses", "lion-reference.obj", "lion-03.obj"),
-    ];
+    let cases = [("horse_gallop", "horse-gallop-0010"), ("cat_poses", "cat-03"), ("lion_poses", "lion-03")];
     let only = std::env::var("OPSURF_RECONSTRUCT_CASE").unwrap_or_default();
-    for (folder, reference, pose) in cases.into_iter().filter(|c| only.is_empty() || c.0.starts_with(&only)) {
-        let (Some(base), Some(target)) = (load(folder, reference), load(folder, pose)) else {
+    for (folder, pose) in cases.into_iter().filter(|c| only.is_empty() || c.0.starts_with(&only)) {
+        let Some(seq) = load(folder) else {
             eprintln!("skipping: no shared data for {folder}");
             return;
         };
+        let (base, target) = (&seq.reference, seq.pose(pose).unwrap());
         let topo = Topology::new(base.n_vertices(), base.faces()).unwrap();
         let kmax = *ks.iter().max().unwrap();
         let x = topo.squared_lengths(base.positions());
         let t = 0.2 * x.iter().map(|v| v.sqrt()).sum::<f64>() / x.len() as f64;
-        let (b, _) = laplacian_basis(&base, kmax, MassKind::Galerkin, &EigsOptions::default()).unwrap();
+        let (b, _) = laplacian_basis(base, kmax, MassKind::Galerkin, &EigsOptions::default()).unwrap();
         let base_t = base.with_positions(offset_positions(&topo, base.positions(), t).unwrap()).unwrap();
         let (bt, _) = laplacian_basis(&base_t, kmax, MassKind::Galerkin, &EigsOptions::default()).unwrap();
         let area: f64 = topo.areas(target.positions()).iter().sum();

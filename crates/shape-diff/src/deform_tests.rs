@@ -10,25 +10,7 @@ use faer::Mat;
 use faer::sparse::SparseColMat;
 use opsurf_mesh_io::TetMesh;
 use opsurf_mesh_io::generate::{grid, perturbed_icosphere, tet_cube};
-
-/// Deterministic pseudo-random numbers in [−1, 1) (SplitMix64).
-fn rand_vec(len: usize, seed: u64) -> Vec<f64> {
-    let mut s = seed;
-    (0..len)
-        .map(|_| {
-            s = s.wrapping_add(0x9e37_79b9_7f4a_7c15);
-            let mut z = s;
-            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-            z ^= z >> 31;
-            (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-        })
-        .collect()
-}
-
-fn rand_field(n: usize, seed: u64) -> Vec<[f64; 3]> {
-    crate::deform::unflatten(&rand_vec(3 * n, seed))
-}
+use opsurf_test_support::{rand_points, rand_vec};
 
 fn dense(S: &SparseColMat<usize, f64>) -> Mat<f64> {
     S.as_ref().to_dense()
@@ -80,14 +62,14 @@ fn rigid(X: &[[f64; 3]], w: [f64; 3], b: [f64; 3]) -> Vec<[f64; 3]> {
 #[test]
 fn infinitesimal_matches_central_differences_surface_and_solid() {
     let s = surface();
-    let U = rand_field(s.n_vertices(), 5);
+    let U = rand_points(s.n_vertices(), 5);
     let fd = central_difference(&s, &U, 1e-6);
     let d = dense(&s.infinitesimal(&U).unwrap());
     let e = fro(&(&d - &fd)) / fro(&d);
     assert!(e <= 1e-8, "surface FD relative error {e}");
 
     let t = solid();
-    let U = rand_field(t.n_vertices(), 6);
+    let U = rand_points(t.n_vertices(), 6);
     let fd = central_difference(&t, &U, 1e-6);
     let d = dense(&t.infinitesimal(&U).unwrap());
     let e = fro(&(&d - &fd)) / fro(&d);
@@ -97,7 +79,7 @@ fn infinitesimal_matches_central_differences_surface_and_solid() {
 #[test]
 fn rates_match_central_differences() {
     let s = surface();
-    let U = rand_field(s.n_vertices(), 8);
+    let U = rand_points(s.n_vertices(), 8);
     let h = 1e-6;
     let X = s.positions().to_vec();
     let op = |p: &[[f64; 3]]| {
@@ -119,7 +101,7 @@ fn rates_match_central_differences() {
 fn edge_form_equals_jacobian_form() {
     let s = surface();
     for seed in 0..3 {
-        let U = rand_field(s.n_vertices(), 100 + seed);
+        let U = rand_points(s.n_vertices(), 100 + seed);
         let e = rel(&s.infinitesimal_edge(&U).unwrap(), &s.infinitesimal(&U).unwrap());
         assert!(e <= 1e-12, "edge vs Jacobian {e}");
     }
@@ -135,7 +117,7 @@ fn linear_in_U_and_zero_on_rigid_motions() {
             if ops == 0 { surface().infinitesimal(U).unwrap() } else { solid().infinitesimal(U).unwrap() }
         };
         let n = X.len();
-        let (U, V) = (rand_field(n, 1), rand_field(n, 2));
+        let (U, V) = (rand_points(n, 1), rand_points(n, 2));
         let comb: Vec<[f64; 3]> =
             U.iter().zip(&V).map(|(u, v)| [0, 1, 2].map(|d| 2.0 * u[d] - 3.0 * v[d])).collect();
         let lhs = dense(&inf(&comb));
@@ -208,7 +190,7 @@ fn kernel_is_rigid_on_closed_surfaces_and_solids() {
     let L = dense(&t.linear_map());
     assert_eq!(kernel_dim(&L, 1e-9), 6, "perturbed tet cube");
     // linear_map reproduces Δ_U.
-    let U = rand_field(s.n_vertices(), 9);
+    let U = rand_points(s.n_vertices(), 9);
     let v = s.linear_map().as_ref() * faer::ColRef::from_slice(&flatten(&U));
     let d = s.infinitesimal(&U).unwrap();
     let err: f64 = (0..v.nrows()).map(|r| (v[r] - d.val()[r]).abs()).fold(0.0, f64::max);
@@ -265,7 +247,7 @@ fn offset_term_matches_finite_differences() {
     let s = curved_patch();
     let t = 0.1;
     let off = s.offset(t).unwrap();
-    let U = rand_field(s.n_vertices(), 31);
+    let U = rand_points(s.n_vertices(), 31);
     let h = 1e-6;
     let offset_unified = |sign: f64| {
         let moved = Deformable::from_mesh(

@@ -5,9 +5,14 @@
 //!   it is absent, so the suite still runs on a fresh clone;
 //! * [`assert_close`] compares slices with a scaled tolerance and reports the worst entry;
 //! * [`sparse_max_rel_diff`] compares sparse matrices entry by entry, and
-//!   [`OPERATOR_REFERENCES`] lists the peer operators stored in the shared data.
+//!   [`OPERATOR_REFERENCES`] lists the peer operators stored in the shared data;
+//! * [`load_sequence`] loads one of the pose sequences of the shared data ([`SEQUENCES`]:
+//!   fixed connectivity, vertex i ↔ vertex i) as a reference pose and its other poses;
+//! * [`rand_vec`] gives deterministic pseudo-random numbers for synthetic fixtures (fields,
+//!   perturbations, permutations).
 
-use std::path::PathBuf;
+use opsurf_mesh_io::TriMesh;
+use std::path::{Path, PathBuf};
 
 /// The shared data directory (holding `data/`, `reference/`, `spec/`), if present.
 ///
@@ -179,7 +184,115 @@ pub const OPERATOR_REFERENCES: &[OperatorReference] = &[
 /// Relative tolerance of the operator checks (of the largest reference entry).
 pub const OPERATOR_TOLERANCE: f64 = 1e-10;
 
+/// The pose sequences of the shared data: `(folder under data/sequences, file stem of the
+/// reference pose)`. Every file of one folder has the same face list.
+pub const SEQUENCES: &[(&str, &str)] = &[
+    ("horse_gallop", "horse-gallop-0001"),
+    ("cat_poses", "cat-reference"),
+    ("lion_poses", "lion-reference"),
+];
+
+/// A pose sequence: the reference pose and every other pose, sorted by file name.
+#[derive(Clone, Debug)]
+pub struct Sequence {
+    /// The reference pose (the base shape of the sequence's operators).
+    pub reference: TriMesh,
+    /// `(file stem, mesh)` of every other pose, sorted by file name.
+    pub poses: Vec<(String, TriMesh)>,
+}
+
+impl Sequence {
+    /// The pose with file stem `name` (the reference included).
+    #[must_use]
+    pub fn pose(&self, name: &str) -> Option<&TriMesh> {
+        self.poses.iter().find(|(n, _)| n == name).map(|(_, m)| m)
+    }
+}
+
+/// Why [`load_sequence`] failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SequenceError {
+    /// The sequence folder cannot be listed.
+    #[error("reading {}: {source}", dir.display())]
+    Folder {
+        /// The folder.
+        dir: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A pose file does not load.
+    #[error("loading {}: {source}", file.display())]
+    Mesh {
+        /// The file.
+        file: PathBuf,
+        /// The cause.
+        source: opsurf_mesh_io::Error,
+    },
+    /// The folder has no `<reference>.obj`.
+    #[error("no {reference}.obj in {}", dir.display())]
+    NoReference {
+        /// The folder.
+        dir: PathBuf,
+        /// The reference's file stem.
+        reference: String,
+    },
+}
+
+/// Loads every `.obj` of `shared/data/sequences/<folder>`: the one with file stem `reference`
+/// as [`Sequence::reference`], the others, sorted by file name, as [`Sequence::poses`].
+///
+/// # Errors
+/// [`SequenceError`] naming the folder or file that failed.
+pub fn load_sequence(shared: &Path, folder: &str, reference: &str) -> Result<Sequence, SequenceError> {
+    let dir = shared.join("data").join("sequences").join(folder);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map_err(|source| SequenceError::Folder { dir: dir.clone(), source })?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "obj"))
+        .collect();
+    files.sort();
+    let (mut base, mut poses) = (None, Vec::new());
+    for file in files {
+        let name = file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let mesh = opsurf_mesh_io::read(&file).map_err(|source| SequenceError::Mesh { file, source })?;
+        if name == reference {
+            base = Some(mesh);
+        } else {
+            poses.push((name, mesh));
+        }
+    }
+    let reference =
+        base.ok_or_else(|| SequenceError::NoReference { dir, reference: reference.to_owned() })?;
+    Ok(Sequence { reference, poses })
+}
+
+/// `len` deterministic pseudo-random numbers, uniform in [−1, 1) (SplitMix64 from `seed`; 52-bit
+/// resolution).
+#[must_use]
+pub fn rand_vec(len: usize, seed: u64) -> Vec<f64> {
+    let mut s = seed;
+    (0..len)
+        .map(|_| {
+            s = s.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = s;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^= z >> 31;
+            (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        })
+        .collect()
+}
+
+/// `n` pseudo-random 3-vectors with coordinates in [−1, 1): [`rand_vec`]`(3 n, seed)` in
+/// triples.
+#[must_use]
+pub fn rand_points(n: usize, seed: u64) -> Vec<[f64; 3]> {
+    rand_vec(3 * n, seed).chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+}
+
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // test code: a panic is the failure report
 mod tests {
     use super::*;
 
@@ -193,5 +306,47 @@ mod tests {
         let (d, at) = sparse_max_rel_diff(off, reference);
         assert_eq!((d, at), (0.5, (0, 1)));
         assert!(sparse_max_rel_diff([(0, 0, 1.0)], []).0.is_nan());
+    }
+
+    #[test]
+    fn rand_vec_is_deterministic_uniform_and_in_range() {
+        let a = rand_vec(10_000, 7);
+        assert_eq!(a, rand_vec(10_000, 7));
+        assert_ne!(a[..10], rand_vec(10, 8)[..]);
+        assert!(a.iter().all(|v| (-1.0..1.0).contains(v)));
+        let mean = a.iter().sum::<f64>() / a.len() as f64;
+        let var = a.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / a.len() as f64;
+        // Uniform on [−1, 1): mean 0 (σ/√n ≈ 0.006), variance 1/3.
+        assert!(mean.abs() < 0.03 && (var - 1.0 / 3.0).abs() < 0.02, "mean {mean}, variance {var}");
+        let p = rand_points(4, 7);
+        assert_eq!(p[1], [a[3], a[4], a[5]]);
+    }
+
+    #[test]
+    fn load_sequence_splits_reference_and_sorted_poses_and_names_failures() {
+        let dir = std::env::temp_dir().join(format!("opsurf-test-support-seq-{}", std::process::id()));
+        let seq = dir.join("data").join("sequences").join("toy");
+        std::fs::create_dir_all(&seq).unwrap();
+        let faces = vec![[0, 1, 2], [0, 2, 3], [0, 3, 1], [1, 3, 2]];
+        let tet = |s: f64| vec![[0.0, 0.0, 0.0], [s, 0.0, 0.0], [0.0, s, 0.0], [0.0, 0.0, s]];
+        for (name, s) in [("toy-b", 2.0), ("toy-ref", 1.0), ("toy-a", 3.0)] {
+            let mesh = TriMesh::new(tet(s), faces.clone()).unwrap();
+            opsurf_mesh_io::write(seq.join(format!("{name}.obj")), &mesh).unwrap();
+        }
+        std::fs::write(seq.join("notes.txt"), "not a mesh").unwrap();
+        let loaded = load_sequence(&dir, "toy", "toy-ref").unwrap();
+        assert_eq!(loaded.reference.positions()[1][0], 1.0);
+        let names: Vec<&str> = loaded.poses.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["toy-a", "toy-b"]);
+        assert_eq!(loaded.pose("toy-b").unwrap().positions()[1][0], 2.0);
+        assert!(loaded.pose("toy-ref").is_none() && loaded.pose("toy-c").is_none());
+        let missing = load_sequence(&dir, "toy", "toy-c").unwrap_err().to_string();
+        assert!(missing.contains("no toy-c.obj"), "{missing}");
+        let no_dir = load_sequence(&dir, "nothing", "x").unwrap_err().to_string();
+        assert!(no_dir.contains("nothing"), "{no_dir}");
+        std::fs::write(seq.join("toy-broken.obj"), "f 1 2 3\n").unwrap();
+        let broken = load_sequence(&dir, "toy", "toy-ref").unwrap_err().to_string();
+        assert!(broken.contains("toy-broken.obj"), "{broken}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

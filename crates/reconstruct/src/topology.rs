@@ -4,6 +4,13 @@
 //! Edges are the sorted vertex pairs `(i, j)`, `i < j`, numbered in lexicographic order, so the
 //! numbering depends only on the face list. `face_edges[t][c]` is the edge opposite corner `c`
 //! of face `t` (spec §1.1, `FE[t][c]`).
+//!
+//! The numbering (edges, face edges, sparse pattern) is that of `opsurf_shape_diff::Topology`
+//! (checked in `tests/full_basis.rs`), so edge and face vectors move between the two crates
+//! unchanged. The type stays separate because its API differs: it takes a face slice and
+//! rejects non-manifold edges, keeps the edge → face incidence ([`Topology::edge_faces`]) and
+//! the value slots the Jacobians assemble into, and its geometry is infallible
+//! (`heron_areas` gives `None` per violating face instead of an error).
 
 use crate::error::{Error, Result};
 use faer::Mat;

@@ -10,6 +10,7 @@ use opsurf_mesh_io::generate::{grid, octahedron, perturbed_icosphere};
 use opsurf_reconstruct::{
     ConformalKind, Error, FullOperator, LsqOptions, RankPolicy, Topology, recover_areas, recover_lengths,
 };
+use opsurf_test_support::assert_close;
 
 /// A smooth non-rigid deformation of `mesh` (twist about z, anisotropic scaling, bump).
 fn deform(mesh: &TriMesh) -> TriMesh {
@@ -187,4 +188,22 @@ fn bad_inputs_are_errors() {
     // A non-manifold edge is named.
     let bad = [[0u32, 1, 2], [1, 0, 3], [0, 1, 4]];
     assert!(matches!(Topology::new(5, &bad), Err(Error::NonManifoldEdge { i: 0, j: 1, count: 3 })));
+}
+
+/// This crate's [`Topology`] and `opsurf_shape_diff::Topology` number edges, face edges and
+/// geometry alike (closed and open meshes), so vectors indexed by one are indexed by the other.
+#[test]
+fn topology_agrees_with_shape_diffs() {
+    for mesh in [perturbed_icosphere(2, 0.1, 4), grid(5, 3, 1.0, 0.6, true)] {
+        let p = mesh.positions();
+        let ours = Topology::new(mesh.n_vertices(), mesh.faces()).unwrap();
+        let theirs = opsurf_shape_diff::Topology::new(mesh.n_vertices(), mesh.faces().to_vec()).unwrap();
+        assert_eq!(ours.edges(), theirs.edges());
+        assert_eq!(ours.face_edges(), theirs.face_edges());
+        let x = ours.squared_lengths(p);
+        assert_close(&x, &theirs.squared_lengths(p).unwrap(), 1e-14, "squared lengths");
+        assert_close(&ours.areas(p), &theirs.areas(p).unwrap(), 1e-14, "areas");
+        let heron: Vec<f64> = ours.heron_areas(&x).into_iter().map(Option::unwrap).collect();
+        assert_close(&heron, &theirs.heron_areas(&x).unwrap(), 1e-12, "Heron areas");
+    }
 }

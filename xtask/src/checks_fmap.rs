@@ -30,8 +30,9 @@
 //! * per family, opsurf's default pipeline (WKS, descriptor + Laplacian + commutativity +
 //!   orientation fit, fast ZoomOut 50 → 100): mean ZoomOut error below a threshold, ZoomOut no
 //!   worse than its initialisation, flip rate of the final map below a threshold on the
-//!   symmetric families; and, when recorded, the family's mean ZoomOut error at most pyFM's
-//!   with the same settings (orientation on) times [`PYFM_MARGIN`];
+//!   symmetric families; and, when recorded, the family's mean ZoomOut error at most that of
+//!   pyFM's better variant on the family (orientation term on or off, the other settings the
+//!   same; pyFM's orientation term often flips the TOSCA maps) times [`PYFM_MARGIN`];
 //! * the flip rate of the fit without the orientation term is reported on the first pair of
 //!   every TOSCA family (a measurement, no bound).
 
@@ -342,19 +343,22 @@ pub(crate) fn record_pyfm() -> Result<()> {
         records.iter().filter_map(|r| r["pairs"].as_array()).flatten().cloned().collect();
     let all = pairs(&shared, usize::MAX, true, usize::MAX)?;
     let mut out = Vec::new();
-    let mut cache: Option<(String, String, Loaded)> = None;
+    let mut cache: Option<(String, Loaded)> = None;
     for entry in &entries {
         let field =
             |k: &str| entry[k].as_str().map(str::to_owned).with_context(|| format!("pyfm.json: no {k}"));
-        let (s, t, variant) = (field("source")?, field("target")?, field("variant")?);
-        let Some(pair) = all.iter().find(|p| p.source == s && p.target == t) else {
-            eprintln!("fmap-record-pyfm: {s} → {t} is not a known pair, skipped");
+        let (family, s, t, variant) =
+            (field("family")?, field("source")?, field("target")?, field("variant")?);
+        // The family is part of the key: the hires and the remeshed TOSCA pairs share names.
+        let Some(pair) = all.iter().find(|p| p.family == family && p.source == s && p.target == t) else {
+            eprintln!("fmap-record-pyfm: {family} {s} → {t} is not a known pair, skipped");
             continue;
         };
-        if cache.as_ref().is_none_or(|(cs, ct, _)| *cs != s || *ct != t) {
-            cache = Some((s.clone(), t.clone(), Loaded::new(pair)?));
+        let key = format!("{family}/{s}/{t}");
+        if cache.as_ref().is_none_or(|(k, _)| *k != key) {
+            cache = Some((key, Loaded::new(pair)?));
         }
-        let loaded = &cache.as_ref().context("cache")?.2;
+        let loaded = &cache.as_ref().context("cache")?.1;
         let score = |stage: &str| -> Result<MapScore> {
             let path = entry["maps"][stage].as_str().with_context(|| format!("pyfm.json: no {stage} map"))?;
             let map = opsurf_mesh_io::npy::read_npy(path)?.to_indices()?;
@@ -523,21 +527,52 @@ fn family_checks(shared: &Path) -> Result<Vec<Check>> {
             ));
         }
         if let Some(pyfm) = &pyfm {
-            let theirs: Vec<&PyfmPair> = pyfm
-                .pairs
-                .iter()
-                .filter(|p| p.variant == "on" && f.pairs.contains(&format!("{}→{}", p.source, p.target)))
+            // pyFM's better variant on this family (orientation term on or off), by its mean
+            // ZoomOut error over the same pairs.
+            let variant_means: Vec<(&str, [f64; 3])> = ["on", "off"]
+                .into_iter()
+                .filter_map(|variant| {
+                    let theirs: Vec<&PyfmPair> = pyfm
+                        .pairs
+                        .iter()
+                        .filter(|p| {
+                            p.variant == variant
+                                && p.family == *family
+                                && f.pairs.contains(&format!("{}→{}", p.source, p.target))
+                        })
+                        .collect();
+                    (theirs.len() == f.pairs.len()).then(|| {
+                        let get =
+                            |g: fn(&PyfmPair) -> f64| mean(&theirs.iter().map(|p| g(p)).collect::<Vec<_>>());
+                        (
+                            variant,
+                            [
+                                get(|p| p.init.mean_error),
+                                get(|p| p.icp.mean_error),
+                                get(|p| p.zoomout.mean_error),
+                            ],
+                        )
+                    })
+                })
                 .collect();
-            if theirs.len() == f.pairs.len() {
-                let get = |g: fn(&PyfmPair) -> f64| mean(&theirs.iter().map(|p| g(p)).collect::<Vec<_>>());
-                let (p_init, p_icp, p_zo) =
-                    (get(|p| p.init.mean_error), get(|p| p.icp.mean_error), get(|p| p.zoomout.mean_error));
+            if let Some((variant, [p_init, p_icp, p_zo])) =
+                variant_means.iter().min_by(|a, b| a.1[2].total_cmp(&b.1[2]))
+            {
+                let others = variant_means
+                    .iter()
+                    .map(|(v, m)| format!("{v}: ZoomOut {:.4}", m[2]))
+                    .collect::<Vec<_>>()
+                    .join(", ");
                 checks.push(Check::measured(
-                    format!("fmap {family}: ZoomOut error / pyFM {}'s (same pairs, settings, evaluator)", pyfm.version),
+                    format!(
+                        "fmap {family}: ZoomOut error / pyFM {}'s best variant (same pairs, settings, evaluator)",
+                        pyfm.version
+                    ),
                     zo / p_zo,
                     PYFM_MARGIN,
                     format!(
-                        "opsurf init {init:.4} ICP {icp:.4} ZoomOut {zo:.4}; pyFM init {p_init:.4} ICP {p_icp:.4} ZoomOut {p_zo:.4}"
+                        "opsurf init {init:.4} ICP {icp:.4} ZoomOut {zo:.4}; pyFM (orientation {variant}) init \
+                         {p_init:.4} ICP {p_icp:.4} ZoomOut {p_zo:.4}; pyFM variants {others}"
                     ),
                 ));
             }

@@ -38,8 +38,8 @@
 //! Measured (`cargo xtask learning-report`, held-out pairs, error of learned weights + subspace
 //! at every ground-truth row): Spearman(confidence, error) −0.46 on TOSCA cat and −0.45 on
 //! gorilla/human with the default τ = 2; τ = 0 (raw means) −0.50 / −0.40, τ = 1 −0.47 / −0.44,
-//! τ = 4 −0.43 / −0.45. The held-out error of one test pair predicts another's only to
-//! +0.34 / +0.30 (same statistic, sign reversed), so a confidence on R cannot do much better.
+//! τ = 4 −0.43 / −0.45. For comparison, the errors of one held-out pair rank those of another
+//! only to +0.34 / +0.30: a single pair is noisy, and the confidence averages all training pairs.
 
 use faer::Mat;
 use opsurf_fmap::PointMap;

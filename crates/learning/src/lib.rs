@@ -1,5 +1,5 @@
 //! Supervised descriptor learning for functional maps (thesis ch. 5; spec part 1 §4, a
-//! reconstruction marked [D]): learn from training pairs with known maps which descriptors to
+//! reconstruction marked \[D\]): learn from training pairs with known maps which descriptors to
 //! trust, extract the subspace of functions that the learned maps transfer reliably, and match
 //! new shapes in that subspace.
 //!
@@ -24,7 +24,7 @@
 //! first column fixed to the constant's image; row r solves
 //! `(P1' Ω P1'ᵀ + diag(μ M_r + ε)) x_r = P1' Ω (P2[r, :] − f_r P1[1, :])ᵀ` by Cholesky.
 //!
-//! **Learning** ([`train`], spec §4.3): `min_{w ∈ Δ} L(w) = (1/m) Σ_i ‖C_i(w) − X_i‖²_F + ρ‖w‖²`
+//! **Learning** ([`mod@train`], spec §4.3): `min_{w ∈ Δ} L(w) = (1/m) Σ_i ‖C_i(w) − X_i‖²_F + ρ‖w‖²`
 //! over the simplex, with the exact gradient by the adjoint method (one extra solve per row with
 //! the same Cholesky factor): `∂L/∂w_q = (2/m) Σ_{i,r} (z_rᵀ p'_q) ρ_rq + …`, `z_r = H_r⁻¹ e_r`;
 //! projected gradient or mirror descent with Armijo backtracking, restarts, and a convex
@@ -100,7 +100,7 @@
 //!
 //! # Current limitations
 //!
-//! * The whole method is our reconstruction (spec §4 is [D]): the objective, the surrogate, the
+//! * The whole method is our reconstruction (spec §4 is \[D\]): the objective, the surrogate, the
 //!   subspace and the confidence are not checked against the thesis text.
 //! * The descriptor bank has HKS and WKS only (no curvature-like functions, no landmarks).
 //! * The stable subspace needs every training pair to share shape 1 (the reference); a test

@@ -181,7 +181,7 @@ impl Default for LearnConfig {
 /// shape 1 of every pair).
 ///
 /// # Errors
-/// The errors of [`crate::train`] and [`stable_subspace`]; [`Error::SizeMismatch`] for pairs of
+/// The errors of [`crate::train()`] and [`stable_subspace`]; [`Error::SizeMismatch`] for pairs of
 /// other sizes or descriptor counts than the recipe.
 pub fn learn(
     pairs: &[PairProblem],

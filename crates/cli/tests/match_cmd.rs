@@ -306,79 +306,26 @@ fn bad_inputs_are_reported_without_panicking() {
     make_pair(&pair, "2", "0.3", "1");
     let (src, tgt) = (pair.join("source.off"), pair.join("target.off"));
     let missing = dir.join("missing.off");
+    // `opsurf match SOURCE TARGET --out DIR EXTRA...`.
+    let matching = |source: &Path, out: &Path, extra: &[&str]| -> Vec<String> {
+        let mut a: Vec<String> =
+            ["match", s(source), s(&tgt), "--out", s(out)].iter().map(|v| (*v).to_owned()).collect();
+        a.extend(extra.iter().map(|v| (*v).to_owned()));
+        a
+    };
+    let eval: Vec<String> = ["eval", s(&src), "--source", s(&src), "--target", s(&tgt), "--gt", "identity"]
+        .iter()
+        .map(|v| (*v).to_owned())
+        .collect();
     let cases: Vec<(Vec<String>, &str)> = vec![
-        (
-            vec![
-                "match".into(),
-                s(&missing).into(),
-                s(&tgt).into(),
-                "--out".into(),
-                s(&dir.join("o1")).into(),
-            ],
-            "source mesh",
-        ),
-        (vec!["match".into(), s(&src).into(), s(&tgt).into(), "--out".into(), s(&pair).into()], "exists"),
-        (
-            vec![
-                "match".into(),
-                s(&src).into(),
-                s(&tgt).into(),
-                "--out".into(),
-                s(&dir.join("o2")).into(),
-                "--k".into(),
-                "10".into(),
-            ],
-            "--k-fit",
-        ),
-        (
-            vec![
-                "match".into(),
-                s(&src).into(),
-                s(&tgt).into(),
-                "--out".into(),
-                s(&dir.join("o3")).into(),
-                "--orientation-weight=-1".into(),
-            ],
-            "orientation-weight",
-        ),
-        (
-            vec![
-                "match".into(),
-                s(&src).into(),
-                s(&tgt).into(),
-                "--out".into(),
-                s(&dir.join("o4")).into(),
-                "--model".into(),
-                s(&tgt).into(),
-            ],
-            "model",
-        ),
+        (matching(&missing, &dir.join("o1"), &[]), "source mesh"),
+        (matching(&src, &pair, &[]), "exists"),
+        (matching(&src, &dir.join("o2"), &["--k", "10"]), "--k-fit"),
+        (matching(&src, &dir.join("o3"), &["--orientation-weight=-1"]), "orientation-weight"),
+        (matching(&src, &dir.join("o4"), &["--model", s(&tgt)]), "model"),
         // 162 vertices: 100 eigenpairs are too many for the default k.
-        (
-            vec![
-                "match".into(),
-                s(&src).into(),
-                s(&tgt).into(),
-                "--out".into(),
-                s(&dir.join("o5")).into(),
-                "--k".into(),
-                "200".into(),
-            ],
-            "matching failed",
-        ),
-        (
-            vec![
-                "eval".into(),
-                s(&src).into(),
-                "--source".into(),
-                s(&src).into(),
-                "--target".into(),
-                s(&tgt).into(),
-                "--gt".into(),
-                "identity".into(),
-            ],
-            "map",
-        ),
+        (matching(&src, &dir.join("o5"), &["--k", "200"]), "matching failed"),
+        (eval, "map"),
     ];
     for (args, needle) in cases {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();

@@ -140,10 +140,13 @@ pub(crate) fn run(args: &LearnArgs, quiet: bool) -> Result<()> {
     let (b0, _) =
         opsurf_spectral::laplacian_basis(&first, args.basis, opsurf_fem_operators::MassKind::Lumped, &opts)
             .with_context(|| format!("basis of {}", specs[0].mesh1.display()))?;
-    let area0: f64 =
-        opsurf_fem_operators::mass(&first, opsurf_fem_operators::MassKind::Lumped).val().iter().sum();
+    let A0 = opsurf_fem_operators::mass(&first, opsurf_fem_operators::MassKind::Lumped);
+    let area0: f64 = A0.val().iter().sum();
     let recipe = DescriptorRecipe::from_spectrum(&b0.Lambda, area0, args.basis, args.hks, args.wks)?;
-    let mut cache: Vec<(PathBuf, PreparedShape)> = Vec::new();
+    // The first reference's basis is reused for its prepared shape (no second eigensolve).
+    let first_shape = PreparedShape::from_parts(b0, A0, &recipe)
+        .with_context(|| format!("descriptors of {}", specs[0].mesh1.display()))?;
+    let mut cache: Vec<(PathBuf, PreparedShape)> = vec![(specs[0].mesh1.clone(), first_shape)];
     let mut prepare = |path: &Path| -> Result<usize> {
         if let Some(i) = cache.iter().position(|(p, _)| p == path) {
             return Ok(i);
@@ -197,15 +200,13 @@ pub(crate) fn run(args: &LearnArgs, quiet: bool) -> Result<()> {
     })?;
     let confidence = match reference {
         Some(r) if model.subspace.is_some() => {
-            let path = &cache[index_pairs[0].0].0;
-            say(format!("confidence on {}", path.display()));
-            let mesh =
-                opsurf_mesh_io::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+            // The shared reference is the first pair's shape 1, the mesh read above.
+            say(format!("confidence on {}", specs[0].mesh1.display()));
             let training: Vec<(&PreparedShape, &Correspondences)> =
                 index_pairs.iter().map(|(_, j, gt)| (&cache[*j].1, gt)).collect();
             Some(
                 model
-                    .measure_confidence(&mesh, r, &training, &ConfidenceOptions::default())
+                    .measure_confidence(&first, r, &training, &ConfidenceOptions::default())
                     .context("measuring the confidence of the subspace maps")?,
             )
         }

@@ -317,21 +317,18 @@ pub(crate) fn block_lanczos(
 }
 
 /// Steps between two early Rayleigh–Ritz checks at `cur` columns: `every` (k/4 new columns),
-/// or more when the check is expensive next to a step. A check is a dense eigendecomposition
-/// of the m × m projected matrix (m ≈ cur), a step chiefly a reorthogonalisation of b columns
-/// against cur, so their cost ratio is about `RR_STEP_RATIO · m³ / (n · cur · b)`; checks are
-/// spaced by that ratio so that checking never costs more than the steps it may save. Only
-/// sizes enter: deterministic. On a 5k mesh (k = 100) the 14 checks of the fixed schedule took
-/// half of the solve; on 50k and larger meshes the fixed schedule is kept.
+/// or more when a check is expensive next to a step. A check is a dense eigendecomposition of
+/// the m × m projected matrix (m ≈ cur, ∝ m³), a step chiefly the reorthogonalisation of b
+/// columns against cur (∝ n · cur · b), so a check costs about `RR_STEP_RATIO · cur² / (n · b)`
+/// steps; the checks are spaced by at least that. Only sizes enter: deterministic. At k = 100
+/// (cur ≈ 200, b = 8) this is 8 steps on a 5k mesh and below the fixed 3 from 50k vertices on.
 fn check_spacing(every: usize, n: usize, cur: usize, b: usize) -> usize {
-    let m = cur as f64;
-    let ratio = RR_STEP_RATIO * m * m * m / (n as f64 * m * b as f64);
-    every.max(ratio.ceil() as usize)
+    let steps = RR_STEP_RATIO * (cur * cur) as f64 / (n * b) as f64;
+    every.max(steps.ceil() as usize)
 }
 
-/// Cost of a dense m × m eigendecomposition in units of one column–column product of length n,
-/// doubled (the check also builds the Ritz residuals): measured 8.9 ms per check against 2.1 ms
-/// per step on a 5k mesh at m ≈ 200, b = 8.
+/// A check's cost in units of one step's `n · cur · b` at `cur³`, with a factor 2 of margin:
+/// measured 8.9 ms per check against 2.1 ms per step on a 5k mesh at m ≈ 200, b = 8.
 const RR_STEP_RATIO: f64 = 8.0;
 
 /// Row chunks per thread of the parallel GEMMs: more chunks than threads, so that a thread

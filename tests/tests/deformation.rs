@@ -88,24 +88,13 @@ fn transfer_to_an_isometric_relabelled_copy_reproduces_the_field() {
     let mesh = perturbed_icosphere(1, 0.15, 4);
     let n = mesh.n_vertices();
     // N: vertex i of N is vertex perm[i] of M, rotated and translated.
-    let r = rand_vec(n, 3);
-    let mut perm: Vec<usize> = (0..n).collect();
-    perm.sort_by(|&i, &j| r[i].total_cmp(&r[j]));
-    let mut inv = vec![0usize; n];
-    for (i, &p) in perm.iter().enumerate() {
-        inv[p] = i;
-    }
+    let (mesh_N, perm) = relabelled_copy(&mesh, 3);
     let (c, si) = (0.8f64.cos(), 0.8f64.sin());
     let rot = |x: [f64; 3]| [c * x[0] - si * x[2], x[1], si * x[0] + c * x[2]];
-    let pos_N: Vec<[f64; 3]> = perm.iter().map(|&p| rot(mesh.positions()[p])).collect();
-    let faces_N: Vec<[u32; 3]> = mesh.faces().iter().map(|f| f.map(|v| inv[v as usize] as u32)).collect();
-    let mesh_N = TriMesh::new(pos_N, faces_N).unwrap();
     let (sM, sN) = (Deformable::from_mesh(&mesh).unwrap(), Deformable::from_mesh(&mesh_N).unwrap());
     // Full bases (k = n): the exact functional map C = Φ_Nᵀ A_N Π_NM Φ_M is orthogonal.
     let (bM, bN) = (basis(&mesh, n), basis(&mesh_N, n));
-    let A_N = sN.mass();
-    let APhi = A_N.as_ref() * bN.Phi();
-    let C = Mat::from_fn(n, n, |a, b| (0..n).map(|i| APhi[(i, a)] * bM.Phi()[(perm[i], b)]).sum::<f64>());
+    let C = induced_map(bM.Phi(), bN.Phi(), &mesh_N, &perm);
     let U: Vec<[f64; 3]> =
         sM.positions().iter().map(|x| [x[1] * x[2], 0.3 * x[0] * x[0], -x[1] + 0.2 * x[2] * x[0]]).collect();
     let D_M = project(&sM.infinitesimal(&U).unwrap(), bM.Phi()).unwrap();

@@ -47,8 +47,16 @@
 //! `Σ_p w_p (Y_pᵀ ⊗ I − I ⊗ X_p)ᵀ (Y_pᵀ ⊗ I − I ⊗ X_p)`, whose cross terms `Σ_p w_p Y_p ⊗ X_p`
 //! are one GEMM of the stacked operators (k1² × p by p × k2²).
 //!
-//! * [`FitSolver::Dense`] assembles this k2(k1 − 1) square matrix and factors it (Cholesky);
-//!   chosen by [`FitSolver::Auto`] when `k1 k2 ≤ dense_limit` (default 3600, k = 60).
+//! * [`FitSolver::Dense`] assembles this k2(k1 − 1) square matrix (its lower block triangle:
+//!   block `(j, l)` of C's columns j, l is `(w_d G1_jl + (S_Y)_jl) I + δ_jl (S_X + diag_i(w_l M_ij
+//!   + ε)) − R_(j,l) − R_(l,j)ᵀ`, `R_(j,l) = Σ_p w_p (Y_p)_jl X_p`, one product of the stacked
+//!   `vec X_p` per column block) and solves it exactly: the Cholesky factor of `H_ff` in single
+//!   precision (half the work of `f64`) preconditions conjugate gradients with the exact `f64`
+//!   products `H(C)`, started from its solution, until `‖b − H x‖ ≤ 10⁻¹⁴ ‖b‖` (two or three
+//!   steps at k = 50; [`FitInfo::refinement_iterations`]). The result is the `f64` Cholesky
+//!   solution up to round-off; when the single-precision factorization fails or the
+//!   refinement has not converged after 40 steps, the `f64` factorization is used. Chosen by
+//!   [`FitSolver::Auto`] when `k1 k2 ≤ dense_limit` (default 3600, k = 60).
 //! * [`FitSolver::Cg`] applies `H` matrix-free (`O(p k³)` per product) inside conjugate
 //!   gradients preconditioned by the row blocks of `H` (everything but the couplings between
 //!   rows of C: `w_d P1P1ᵀ + S_Y + diag_j(w_l M_ij + ε + (S_X)_ii − 2 Σ_p w_p (Y_p)_jj (X_p)_ii)`,
@@ -239,6 +247,9 @@ pub struct FitInfo {
     /// The absolute orientation weight used (`orientation_weight`, rescaled when
     /// `orientation_relative`; 0 when off).
     pub orientation_weight_used: f64,
+    /// Dense only: the `f64` conjugate-gradient steps that refined the single-precision
+    /// factorization (module docs); 0 when the `f64` factorization was used instead.
+    pub refinement_iterations: usize,
 }
 
 /// The functional map `C_12` (k2 × k1, shape 1 → shape 2 for functions) that minimises the
@@ -326,6 +337,25 @@ fn validate(config: &FitConfig, has_meshes: bool) -> Result<()> {
     Ok(())
 }
 
+/// The element types the dense Hessian is stored in (`f32` for the factorization that
+/// preconditions the refinement, `f64` for the fallback).
+trait Stored: faer::traits::RealField + Copy + Send + Sync {
+    fn from_f64(x: f64) -> Self;
+}
+
+impl Stored for f32 {
+    #[allow(clippy::cast_possible_truncation)]
+    fn from_f64(x: f64) -> Self {
+        x as f32
+    }
+}
+
+impl Stored for f64 {
+    fn from_f64(x: f64) -> Self {
+        x
+    }
+}
+
 /// Which energy term an operator pair belongs to.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum OpKind {
@@ -405,55 +435,60 @@ impl Quadratic {
         (dc, or)
     }
 
-    /// The dense Hessian over the free entries (columns 1..k1), index `(j − 1) k2 + i`.
-    fn assemble_free(&self, k2: usize) -> Mat<f64> {
+    /// The lower triangle (row block ≥ column block, diagonal blocks whole) of the dense
+    /// Hessian over the free entries (columns 1..k1 of C), index `(j − 1) k2 + i` for `C_ij`;
+    /// the strict upper block triangle is left zero. Computed in `f64`, stored as `T`.
+    ///
+    /// Block `(j, l)` (rows of C's column j, columns of C's column l) is
+    /// `(w_d G1_jl + (S_Y)_jl) I + δ_jl (S_X + diag_i(w_l M_ij + ε)) − R_(j,l) − R_(l,j)ᵀ`
+    /// with `R_(j,l) = Σ_p w_p (Y_p)_jl X_p`: for each column block l, the `R`s of all its
+    /// row blocks are one product of the stacked `vec X_p` (k2² × P) with the P weights
+    /// `w_p (Y_p)_jl` (or `w_p (Y_p)_lj`) of each j. Column blocks in parallel.
+    fn assemble_free_lower<T: Stored>(&self, k2: usize) -> Mat<T> {
         let k1 = self.G1.nrows();
         let m = k1 - 1;
         let n_free = m * k2;
         let n_ops = self.ops.len();
-        // Xs: k2² × P, row i k2 + mm holds X_p[i, mm].
-        let Xs = Mat::from_fn(k2 * k2, n_ops, |r, p| self.ops[p].1[(r / k2, r % k2)]);
-        let blocks: Vec<Mat<f64>> = (1..k1)
-            .into_par_iter()
-            .map(|j| {
-                // Rows (j, i) for i < k2, all free columns (l, mm).
-                let mut rows = Mat::<f64>::zeros(k2, n_free);
-                if n_ops > 0 {
-                    // K1[l, (i, mm)] = Σ_p w Y_p[j, l] X_p[i, mm]; K2[l, (mm, i)] = Σ_p w Y_p[l, j] X_p[mm, i].
-                    let Yj = Mat::from_fn(k1, n_ops, |l, p| self.ops[p].2 * self.ops[p].0[(j, l)]);
-                    let Yjt = Mat::from_fn(k1, n_ops, |l, p| self.ops[p].2 * self.ops[p].0[(l, j)]);
-                    let mut K1 = Mat::<f64>::zeros(k1, k2 * k2);
-                    let mut K2 = Mat::<f64>::zeros(k1, k2 * k2);
-                    matmul(K1.as_mut(), Accum::Replace, Yj.as_ref(), Xs.transpose(), 1.0, Par::Seq);
-                    matmul(K2.as_mut(), Accum::Replace, Yjt.as_ref(), Xs.transpose(), 1.0, Par::Seq);
-                    for l in 1..k1 {
-                        for mm in 0..k2 {
-                            let c = (l - 1) * k2 + mm;
-                            for i in 0..k2 {
-                                rows[(i, c)] -= K1[(l, i * k2 + mm)] + K2[(l, mm * k2 + i)];
+        // Xs: k2² × P, row i + mm k2 holds X_p[i, mm] (column p is vec X_p, column-major).
+        let Xs = Mat::from_fn(k2 * k2, n_ops, |r, p| self.ops[p].1[(r % k2, r / k2)]);
+        let mut H = Mat::<T>::zeros(n_free, n_free);
+        H.as_mut().par_col_chunks_mut(k2).enumerate().for_each(|(lm, mut block)| {
+            let l = lm + 1;
+            // Row blocks j = l..k1 (jj = j − l).
+            let nj = k1 - l;
+            let mut K1 = Mat::<f64>::zeros(k2 * k2, nj);
+            let mut K2 = Mat::<f64>::zeros(k2 * k2, nj);
+            if n_ops > 0 {
+                let Ya = Mat::from_fn(n_ops, nj, |p, jj| self.ops[p].2 * self.ops[p].0[(l + jj, l)]);
+                let Yb = Mat::from_fn(n_ops, nj, |p, jj| self.ops[p].2 * self.ops[p].0[(l, l + jj)]);
+                matmul(K1.as_mut(), Accum::Replace, Xs.as_ref(), Ya.as_ref(), 1.0, Par::Seq);
+                matmul(K2.as_mut(), Accum::Replace, Xs.as_ref(), Yb.as_ref(), 1.0, Par::Seq);
+            }
+            for jj in 0..nj {
+                let j = l + jj;
+                let row0 = (j - 1) * k2;
+                let g = self.w_d * self.G1[(j, l)] + self.S_Y[(j, l)];
+                let (k1c, k2c) = (K1.col_as_slice(jj), K2.col_as_slice(jj));
+                for mm in 0..k2 {
+                    let col = block.as_mut().col_mut(mm);
+                    let col = col.try_as_col_major_mut().expect("contiguous column").as_slice_mut();
+                    let out = &mut col[row0..row0 + k2];
+                    for (i, o) in out.iter_mut().enumerate() {
+                        let mut v = -(k1c[i + mm * k2] + k2c[mm + i * k2]);
+                        if i == mm {
+                            v += g;
+                        }
+                        if j == l {
+                            v += self.S_X[(i, mm)];
+                            if i == mm {
+                                v += self.w_l * self.mask[(i, j)] + self.eps;
                             }
                         }
+                        *o = T::from_f64(v);
                     }
                 }
-                for l in 1..k1 {
-                    let g = self.w_d * self.G1[(j, l)] + self.S_Y[(j, l)];
-                    for i in 0..k2 {
-                        rows[(i, (l - 1) * k2 + i)] += g;
-                    }
-                }
-                for i in 0..k2 {
-                    for mm in 0..k2 {
-                        rows[(i, (j - 1) * k2 + mm)] += self.S_X[(i, mm)];
-                    }
-                    rows[(i, (j - 1) * k2 + i)] += self.w_l * self.mask[(i, j)] + self.eps;
-                }
-                rows
-            })
-            .collect();
-        let mut H = Mat::<f64>::zeros(n_free, n_free);
-        for (jj, rows) in blocks.iter().enumerate() {
-            H.as_mut().subrows_mut(jj * k2, k2).copy_from(rows.as_ref());
-        }
+            }
+        });
         H
     }
 
@@ -625,6 +660,7 @@ fn fit_impl(
 
     let mut cg_iterations = Vec::new();
     let mut converged = true;
+    let mut refinement_iterations = 0;
     let C = match solver {
         FitSolver::ClosedForm => closed,
         _ => {
@@ -636,11 +672,9 @@ fn fit_impl(
             let n_free = k2 * m;
             let b = Mat::from_fn(n_free, 1, |r, _| -Bfull[(r % k2, r / k2 + 1)]);
             let x = if solver == FitSolver::Dense {
-                let H = q.assemble_free(k2);
-                let llt = H
-                    .llt(Side::Lower)
-                    .map_err(|_| Error::NotPositiveDefinite { what: "dense normal-equation", row: 0 })?;
-                llt.solve(b)
+                let (x, its) = dense_solve(&q, k2, b.as_ref())?;
+                refinement_iterations = its;
+                x
             } else {
                 let x0 = Mat::from_fn(n_free, 1, |r, _| closed[(r % k2, r / k2 + 1)]);
                 let e0 = {
@@ -674,6 +708,7 @@ fn fit_impl(
         cg_iterations,
         converged,
         orientation_weight_used,
+        refinement_iterations,
     };
     Ok((FunctionalMap::new(C)?, info))
 }
@@ -684,6 +719,106 @@ fn operator_energy(C: MatRef<'_, f64>, Y: MatRef<'_, f64>, X: MatRef<'_, f64>) -
     matmul(R.as_mut(), Accum::Replace, C, Y, 1.0, Par::Seq);
     matmul(R.as_mut(), Accum::Add, X, C, -1.0, Par::Seq);
     0.5 * R.squared_norm_l2()
+}
+
+/// Relative residual `‖b − H x‖ / ‖b‖` at which the refinement of the single-precision
+/// factorization stops.
+const REFINE_TOLERANCE: f64 = 1e-14;
+/// Refinement steps after which the `f64` factorization is used instead.
+const REFINE_MAX_ITERATIONS: usize = 40;
+
+/// `H_ff x = b` for the dense solver (module docs): the Cholesky factor of `H_ff` in single
+/// precision preconditions conjugate gradients with the exact `f64` products `H(C)`, started
+/// from its own solution; when that factorization fails or the refinement stalls, the `f64`
+/// factorization solves the system. Returns x and the refinement steps (0 for `f64`).
+fn dense_solve(q: &Quadratic, k2: usize, b: MatRef<'_, f64>) -> Result<(Mat<f64>, usize)> {
+    let n_free = b.nrows();
+    let k1 = q.G1.nrows();
+    let par = get_global_parallelism();
+    let b_norm = b.norm_l2();
+    if b_norm == 0.0 {
+        return Ok((Mat::zeros(n_free, 1), 0));
+    }
+    if let Some(L) = cholesky_lower::<f32>(q.assemble_free_lower(k2), par) {
+        let precondition = |r: MatRef<'_, f64>| {
+            let mut z = Mat::<f32>::from_fn(n_free, 1, |i, _| f32::from_f64(r[(i, 0)]));
+            solve_llt_in_place(L.as_ref(), z.as_mut(), par);
+            Mat::<f64>::from_fn(n_free, 1, |i, _| f64::from(z[(i, 0)]))
+        };
+        let h = |v: MatRef<'_, f64>| free_product(q, k2, k1, v);
+        let dot =
+            |a: MatRef<'_, f64>, c: MatRef<'_, f64>| (0..n_free).map(|i| a[(i, 0)] * c[(i, 0)]).sum::<f64>();
+        let mut x = precondition(b);
+        let mut r = b.to_owned() - h(x.as_ref());
+        let mut z = precondition(r.as_ref());
+        let mut d = z.clone();
+        let mut rz = dot(r.as_ref(), z.as_ref());
+        for it in 0..=REFINE_MAX_ITERATIONS {
+            if r.norm_l2() <= REFINE_TOLERANCE * b_norm {
+                return Ok((x, it));
+            }
+            if it == REFINE_MAX_ITERATIONS {
+                break;
+            }
+            let Hd = h(d.as_ref());
+            let dHd = dot(d.as_ref(), Hd.as_ref());
+            if dHd.is_nan() || dHd <= 0.0 {
+                break;
+            }
+            let alpha = rz / dHd;
+            x += &d * alpha;
+            r -= &Hd * alpha;
+            z = precondition(r.as_ref());
+            let rz_new = dot(r.as_ref(), z.as_ref());
+            d = &z + &d * (rz_new / rz);
+            rz = rz_new;
+        }
+    }
+    Ok((dense_solve_f64(q, k2, b)?, 0))
+}
+
+/// `H_ff x = b` by the `f64` Cholesky factorization of `H_ff`.
+fn dense_solve_f64(q: &Quadratic, k2: usize, b: MatRef<'_, f64>) -> Result<Mat<f64>> {
+    let par = get_global_parallelism();
+    let L = cholesky_lower::<f64>(q.assemble_free_lower(k2), par)
+        .ok_or(Error::NotPositiveDefinite { what: "dense normal-equation", row: 0 })?;
+    let mut x = b.to_owned();
+    solve_llt_in_place(L.as_ref(), x.as_mut(), par);
+    Ok(x)
+}
+
+/// The Cholesky factor (in place, lower triangle) of a symmetric matrix given by its lower
+/// triangle; `None` when it is not numerically positive definite.
+fn cholesky_lower<T: Stored>(mut H: Mat<T>, par: Par) -> Option<Mat<T>> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::cholesky::llt::factor;
+    let n = H.nrows();
+    let mut mem = MemBuffer::new(factor::cholesky_in_place_scratch::<T>(n, par, Default::default()));
+    factor::cholesky_in_place(
+        H.as_mut(),
+        Default::default(),
+        par,
+        MemStack::new(&mut mem),
+        Default::default(),
+    )
+    .ok()?;
+    Some(H)
+}
+
+/// `x ← (L Lᵀ)⁻¹ x` for the lower factor L of [`cholesky_lower`].
+fn solve_llt_in_place<T: Stored>(L: MatRef<'_, T>, x: faer::MatMut<'_, T>, par: Par) {
+    use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
+    let mut x = x;
+    solve_lower_triangular_in_place(L, x.as_mut(), par);
+    solve_upper_triangular_in_place(L.transpose(), x, par);
+}
+
+/// `[H(C)]_free` for the free entries v of C (first column 0).
+fn free_product(q: &Quadratic, k2: usize, k1: usize, v: MatRef<'_, f64>) -> Mat<f64> {
+    let n_free = v.nrows();
+    let C = Mat::from_fn(k2, k1, |i, j| if j == 0 { 0.0 } else { v[((j - 1) * k2 + i, 0)] });
+    let HC = q.apply(C.as_ref());
+    Mat::from_fn(n_free, 1, |r, _| HC[(r % k2, r / k2 + 1)])
 }
 
 /// The per-row closed form (module docs): k2 SPD systems of size k1 − 1, in parallel.
@@ -881,4 +1016,94 @@ fn constant_deviation(basis: &ShapeBasis<'_>) -> f64 {
     let scale = basis.area().sqrt();
     let s = phi[0].signum();
     phi.iter().fold(0.0_f64, |m, &v| m.max((v * scale - s).abs()))
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn lcg(state: &mut u64) -> f64 {
+        *state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        (*state >> 11) as f64 / (1_u64 << 53) as f64 - 0.5
+    }
+
+    /// A random quadratic with `n_ops` operator pairs (k2 × k1 maps, p descriptors).
+    fn random_quadratic(k1: usize, k2: usize, p: usize, n_ops: usize, seed: u64) -> Quadratic {
+        let mut st = seed;
+        let P1 = Mat::from_fn(k1, p, |_, _| lcg(&mut st));
+        let mask = Mat::from_fn(k2, k1, |_, _| lcg(&mut st) + 0.5);
+        let ops = (0..n_ops)
+            .map(|o| {
+                let Y = Mat::from_fn(k1, k1, |_, _| lcg(&mut st));
+                let X = Mat::from_fn(k2, k2, |_, _| lcg(&mut st));
+                let kind = if o % 2 == 0 { OpKind::Commutativity } else { OpKind::Orientation };
+                (Y, X, 0.3 + lcg(&mut st).abs(), kind)
+            })
+            .collect();
+        Quadratic::new(0.7, 0.2, 1e-3, P1.as_ref(), mask, ops)
+    }
+
+    /// The free Hessian column by column, `H_ff e_c` from the matrix-free product.
+    fn brute_force_hessian(q: &Quadratic, k2: usize) -> Mat<f64> {
+        let k1 = q.G1.nrows();
+        let n_free = k2 * (k1 - 1);
+        let mut H = Mat::<f64>::zeros(n_free, n_free);
+        for c in 0..n_free {
+            let e = Mat::from_fn(n_free, 1, |r, _| if r == c { 1.0 } else { 0.0 });
+            H.col_mut(c).copy_from(free_product(q, k2, k1, e.as_ref()).col(0));
+        }
+        H
+    }
+
+    fn max_abs(M: MatRef<'_, f64>) -> f64 {
+        (0..M.ncols()).flat_map(|j| (0..M.nrows()).map(move |i| M[(i, j)].abs())).fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn assembled_lower_triangle_is_the_hessian() {
+        for (k1, k2, n_ops) in [(7, 6, 5), (6, 8, 0), (2, 3, 1)] {
+            let q = random_quadratic(k1, k2, 9, n_ops, 3 + n_ops as u64);
+            let H = brute_force_hessian(&q, k2);
+            let L = q.assemble_free_lower::<f64>(k2);
+            let scale = max_abs(H.as_ref());
+            let n_free = H.nrows();
+            for c in 0..n_free {
+                for r in 0..n_free {
+                    // Block lower triangle: row block ≥ column block.
+                    let expected = if r / k2 >= c / k2 { H[(r, c)] } else { 0.0 };
+                    assert!(
+                        (L[(r, c)] - expected).abs() <= 1e-13 * scale,
+                        "({k1}, {k2}, {n_ops}) entry ({r}, {c}): {} vs {expected}",
+                        L[(r, c)]
+                    );
+                }
+            }
+            // The matrix-free product is symmetric (the Hessian of a quadratic).
+            assert!(max_abs((&H - H.transpose()).as_ref()) <= 1e-13 * scale);
+        }
+    }
+
+    #[test]
+    fn refined_single_precision_solve_agrees_with_the_f64_factorization() {
+        let (k1, k2) = (12, 10);
+        let q = random_quadratic(k1, k2, 15, 8, 11);
+        let n_free = k2 * (k1 - 1);
+        let mut st = 5;
+        let b = Mat::from_fn(n_free, 1, |_, _| lcg(&mut st));
+        let H = brute_force_hessian(&q, k2);
+        let reference = H.llt(Side::Lower).unwrap().solve(b.as_ref());
+        let (x, its) = dense_solve(&q, k2, b.as_ref()).unwrap();
+        let x64 = dense_solve_f64(&q, k2, b.as_ref()).unwrap();
+        let scale = max_abs(reference.as_ref());
+        assert!(its > 0, "the single-precision path was used");
+        assert!(max_abs((&x - &reference).as_ref()) <= 1e-11 * scale);
+        assert!(max_abs((&x64 - &reference).as_ref()) <= 1e-11 * scale);
+        // The refinement's stopping rule holds for the exact product.
+        let r = &b - free_product(&q, k2, k1, x.as_ref());
+        assert!(r.norm_l2() <= REFINE_TOLERANCE * b.norm_l2() * 10.0);
+        // A zero right-hand side gives zero.
+        let (z, _) = dense_solve(&q, k2, Mat::<f64>::zeros(n_free, 1).as_ref()).unwrap();
+        assert_eq!(max_abs(z.as_ref()), 0.0);
+    }
 }

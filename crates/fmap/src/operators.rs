@@ -17,14 +17,13 @@
 //! ∇f is the per-face gradient of the piecewise-linear f, not normalised (pyFM's default).
 
 use faer::linalg::matmul::matmul;
-use faer::sparse::linalg::matmul::sparse_dense_matmul;
 use faer::{Accum, Mat, MatRef, Par};
-use opsurf_fem_operators::{derivation, face_normals, hat_gradients};
+use opsurf_fem_operators::{face_areas, face_normals, hat_gradients};
 use opsurf_mesh_io::TriMesh;
 use rayon::prelude::*;
 
 use crate::types::{check_finite, mismatch};
-use crate::{Error, Result, ShapeBasis};
+use crate::{Result, ShapeBasis};
 
 /// The multiplication operators `D_p = Φ[:, :k]ᵀ A diag(F[:, p]) Φ[:, :k]` (k × k), one per
 /// column of `F` (n × p), in parallel over descriptors.
@@ -55,12 +54,18 @@ pub fn multiplication_operators(
 }
 
 /// The orientation operators `O_p = Φ[:, :k]ᵀ W_{N × ∇f_p} Φ[:, :k]` (k × k), one per column
-/// `f_p` of `F` (n × p), with `W_V` from [`opsurf_fem_operators::derivation`].
+/// `f_p` of `F` (n × p), with `W_V` of [`opsurf_fem_operators::derivation`], in parallel over
+/// descriptors.
+///
+/// `W_V` is never assembled: its row i is `Σ_{t∋i} Σ_{c∈t} (a_t/3)⟨∇φ_c, V_t⟩ e_{x_c}ᵀ` (its
+/// diagonal entry `−Σ_{j≠i} W_V[i, j]` is the `c = i` term, as `Σ_c ∇φ_c = 0`), the same for the
+/// three vertices of a face, so `W_V Φ` is a scatter over faces of
+/// `u_t = Σ_c (a_t/3)⟨∇φ_c, V_t⟩ Φ[x_c, :]` to the rows of the face's vertices (`O(n k)` per
+/// descriptor), followed by one product `Φᵀ (W_V Φ)`.
 ///
 /// # Errors
 /// As [`multiplication_operators`]; [`Error::ShapeMismatch`] when `mesh` does not have the
-/// basis's vertices; [`Error::InvalidParameter`] if the derivation operator cannot be built
-/// (too many faces for 32-bit indices).
+/// basis's vertices.
 pub fn orientation_operators(
     mesh: &TriMesh,
     basis: &ShapeBasis<'_>,
@@ -83,39 +88,52 @@ pub fn orientation_operators(
     check_finite("F", F)?;
     let grads = hat_gradients(mesh);
     let normals = face_normals(mesh);
+    let areas = face_areas(mesh);
     let faces = mesh.faces();
-    (0..F.ncols())
+    let n = Phi.nrows();
+    // Φᵀ (k × n): row i of Φ is column i here, contiguous for the scatter.
+    let PhiT = Phi.transpose().to_owned();
+    Ok((0..F.ncols())
         .into_par_iter()
         .map(|p| {
-            // V_t = N_t × ∇f|_t, ∇f|_t = Σ_c f(x_c) ∇φ_c.
-            let field: Vec<[f64; 3]> = faces
-                .iter()
-                .zip(&grads)
-                .zip(&normals)
-                .map(|((f, g), n)| {
-                    let mut gf = [0.0; 3];
-                    for c in 0..3 {
-                        let v = F[(f[c] as usize, p)];
-                        for d in 0..3 {
-                            gf[d] += v * g[c][d];
-                        }
+            // (W_V Φ)ᵀ, column i = Σ_{t∋i} u_t with u_t = Σ_c (a_t/3)⟨∇φ_c, V_t⟩ Φ[f_c, :]ᵀ,
+            // V_t = N_t × ∇f|_t, ∇f|_t = Σ_c f(x_c) ∇φ_c (row i of W_V: Σ_{t∋i} over the
+            // columns j ∈ t, the same for the three vertices of t).
+            let mut WPhiT = Mat::<f64>::zeros(k, n);
+            let mut u = vec![0.0; k];
+            for (t, f) in faces.iter().enumerate() {
+                let (g, nt) = (&grads[t], &normals[t]);
+                let mut gf = [0.0; 3];
+                for c in 0..3 {
+                    let v = F[(f[c] as usize, p)];
+                    for d in 0..3 {
+                        gf[d] += v * g[c][d];
                     }
-                    [n[1] * gf[2] - n[2] * gf[1], n[2] * gf[0] - n[0] * gf[2], n[0] * gf[1] - n[1] * gf[0]]
-                })
-                .collect();
-            let W = derivation(mesh, &field).map_err(|e| Error::InvalidParameter {
-                name: "orientation field (derivation operator)",
-                value: f64::NAN,
-                expected: match e {
-                    opsurf_fem_operators::Error::TooLarge { .. } => "fewer faces than 32-bit indices allow",
-                    _ => "a finite field with one vector per face",
-                },
-            })?;
-            let mut WPhi = Mat::<f64>::zeros(Phi.nrows(), k);
-            sparse_dense_matmul(WPhi.as_mut(), Accum::Replace, W.as_ref(), Phi, 1.0, Par::Seq);
+                }
+                let V = [
+                    nt[1] * gf[2] - nt[2] * gf[1],
+                    nt[2] * gf[0] - nt[0] * gf[2],
+                    nt[0] * gf[1] - nt[1] * gf[0],
+                ];
+                let a3 = areas[t] / 3.0;
+                let w = g.map(|gc| a3 * (gc[0] * V[0] + gc[1] * V[1] + gc[2] * V[2]));
+                let (r0, r1, r2) = (
+                    PhiT.col_as_slice(f[0] as usize),
+                    PhiT.col_as_slice(f[1] as usize),
+                    PhiT.col_as_slice(f[2] as usize),
+                );
+                for (b, ub) in u.iter_mut().enumerate() {
+                    *ub = w[0] * r0[b] + w[1] * r1[b] + w[2] * r2[b];
+                }
+                for &i in f {
+                    for (o, &ub) in WPhiT.col_as_slice_mut(i as usize).iter_mut().zip(&u) {
+                        *o += ub;
+                    }
+                }
+            }
             let mut O = Mat::<f64>::zeros(k, k);
-            matmul(O.as_mut(), Accum::Replace, Phi.transpose(), WPhi.as_ref(), 1.0, Par::Seq);
-            Ok(O)
+            matmul(O.as_mut(), Accum::Replace, PhiT.as_ref(), WPhiT.transpose(), 1.0, Par::Seq);
+            O
         })
-        .collect()
+        .collect())
 }

@@ -238,6 +238,51 @@ fn operator_invariants() {
     }
 }
 
+/// `Φᵀ W_{N × ∇f} Φ` through the assembled sparse `W_V` of fem-operators.
+fn orientation_operator_sparse(mesh: &TriMesh, Phi: MatRef<'_, f64>, f: &[f64]) -> Mat<f64> {
+    let grads = opsurf_fem_operators::hat_gradients(mesh);
+    let normals = opsurf_fem_operators::face_normals(mesh);
+    let field: Vec<[f64; 3]> = mesh
+        .faces()
+        .iter()
+        .zip(&grads)
+        .zip(&normals)
+        .map(|((t, g), n)| {
+            let mut gf = [0.0; 3];
+            for c in 0..3 {
+                for d in 0..3 {
+                    gf[d] += f[t[c] as usize] * g[c][d];
+                }
+            }
+            [n[1] * gf[2] - n[2] * gf[1], n[2] * gf[0] - n[0] * gf[2], n[0] * gf[1] - n[1] * gf[0]]
+        })
+        .collect();
+    let W = opsurf_fem_operators::derivation(mesh, &field).unwrap();
+    let WPhi = W.as_ref() * Phi;
+    Phi.transpose() * WPhi
+}
+
+#[test]
+fn orientation_operators_match_the_assembled_derivation_operator() {
+    // A closed mesh and one with boundary (where O_f is not antisymmetric).
+    for (mesh, k) in [(perturbed_icosphere(2, 0.3, 12), 14), (grid(9, 7, 1.3, 0.8, false), 12)] {
+        let s = Shape::new(&mesh, k);
+        let b = s.view();
+        let n = mesh.n_vertices();
+        let mut st = 17;
+        let F = Mat::from_fn(n, 4, |i, j| lcg(&mut st) + 0.3 * j as f64 * mesh.positions()[i][j % 3]);
+        let O = orientation_operators(&mesh, &b, k, F.as_ref()).unwrap();
+        for (p, Op) in O.iter().enumerate() {
+            let f: Vec<f64> = (0..n).map(|i| F[(i, p)]).collect();
+            let reference = orientation_operator_sparse(&mesh, b.Phi().subcols(0, k), &f);
+            let scale = max_abs(reference.as_ref());
+            assert!(scale > 0.0);
+            let diff = max_abs((Op - &reference).as_ref());
+            assert!(diff < 1e-12 * scale, "descriptor {p}: {diff:e} (scale {scale:e})");
+        }
+    }
+}
+
 fn random_problem(seed: u64) -> (TriMesh, TriMesh, Shape, Shape, Mat<f64>, Mat<f64>) {
     let mesh1 = perturbed_icosphere(2, 0.3, seed);
     let (mesh2, _) = permuted_rigid_copy(&perturbed_icosphere(2, 0.3, seed + 1), seed + 2);

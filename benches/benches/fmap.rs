@@ -9,7 +9,10 @@
 //!
 //! Benchmarks: `fmap_pipeline/<size>` (everything, bases included, as `opsurf match` without
 //! the reverse map), `fmap_preprocess/<size>` (both bases and WKS), `fmap_fit/<size>` (the
-//! estimation from given bases and descriptors, operators included),
+//! estimation from given bases and descriptors, operators included: the dense solver),
+//! `fmap_fit_operators/<size>` (its multiplication and orientation operators of both shapes,
+//! k = 50 on every 5th WKS column), `fmap_fit_cg/<size>` (the same fit by matrix-free CG to
+//! `1e-10`, for comparison with the dense solver),
 //! `fmap_initial_point_map/<size>` (the point map of the fitted map), `fmap_zoomout/<size>`
 //! (fast ZoomOut 50 → 100 from the fitted map, sampling and final dense point map included).
 //! In quick mode (`OPSURF_BENCH_QUICK`) only the 5k stages run. The meshes come from
@@ -21,9 +24,10 @@
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use opsurf_fem_operators::{MassKind, mass};
+use opsurf_fmap::operators::{multiplication_operators, orientation_operators};
 use opsurf_fmap::{
-    FpsMetric, NoProgress, P2pMethod, PipelineConfig, ShapeBasis, farthest_point_sampling, fit_with_meshes,
-    fmap_to_p2p, match_shapes, zoomout_sampled,
+    FitConfig, FitSolver, FpsMetric, NoProgress, P2pMethod, PipelineConfig, ShapeBasis,
+    farthest_point_sampling, fit_with_meshes, fmap_to_p2p, match_shapes, zoomout_sampled,
 };
 use opsurf_spectral::descriptors::{WksSampling, wks_auto};
 use opsurf_spectral::{EigsOptions, laplacian_basis};
@@ -110,6 +114,36 @@ fn fmap(c: &mut Criterion) {
         group.sample_size(10);
         group.bench_function(BenchmarkId::from_parameter(size), |b| {
             b.iter(|| black_box(fit().1.descriptor_energy));
+        });
+        group.finish();
+        let stride = config.fit.operator_stride;
+        let (k1, k2) = (config.fit.k1, config.fit.k2);
+        let every = |F: &faer::Mat<f64>| {
+            faer::Mat::from_fn(F.nrows(), F.ncols().div_ceil(stride), |i, c| F[(i, c * stride)])
+        };
+        let (G1, G2) = (every(&F1), every(&F2));
+        let mut group = c.benchmark_group("fmap_fit_operators");
+        group.sample_size(10);
+        group.bench_function(BenchmarkId::from_parameter(size), |b| {
+            b.iter(|| {
+                let D1 = multiplication_operators(&s1, k1, G1.as_ref()).expect("D1");
+                let D2 = multiplication_operators(&s2, k2, G2.as_ref()).expect("D2");
+                let O1 = orientation_operators(&mesh_target, &s1, k1, G1.as_ref()).expect("O1");
+                let O2 = orientation_operators(&mesh_source, &s2, k2, G2.as_ref()).expect("O2");
+                black_box(D1.len() + D2.len() + O1.len() + O2.len())
+            });
+        });
+        group.finish();
+        let cg = FitConfig { solver: FitSolver::Cg, ..config.fit };
+        let mut group = c.benchmark_group("fmap_fit_cg");
+        group.sample_size(10);
+        group.bench_function(BenchmarkId::from_parameter(size), |b| {
+            b.iter(|| {
+                let (_, info) =
+                    fit_with_meshes(&s1, &s2, &mesh_target, &mesh_source, F1.as_ref(), F2.as_ref(), &cg)
+                        .expect("fit (CG)");
+                black_box(info.descriptor_energy)
+            });
         });
         group.finish();
         let mut group = c.benchmark_group("fmap_initial_point_map");

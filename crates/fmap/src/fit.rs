@@ -111,7 +111,9 @@ pub enum FitSolver {
     Auto,
     /// The per-row closed form (an error if an operator term is on).
     ClosedForm,
-    /// Assemble the k2(k1 − 1) square normal equations and factor them (Cholesky).
+    /// Assemble the k2(k1 − 1) square normal equations and solve them exactly: Cholesky in
+    /// single precision refined to `f64` accuracy by preconditioned CG, or the `f64` Cholesky
+    /// when that fails (module docs).
     Dense,
     /// Matrix-free preconditioned conjugate gradients (module docs).
     Cg,

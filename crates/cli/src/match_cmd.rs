@@ -417,6 +417,7 @@ fn pipeline_outcome(
         "fit_solver": format!("{:?}", info.fit.solver),
         "fit_converged": info.fit.converged,
         "fit_cg_iterations": info.fit.cg_iterations.len(),
+        "fit_refinement_iterations": info.fit.refinement_iterations,
         "orientation_weight_used": info.fit.orientation_weight_used,
         "icp": info.icp.is_some(),
         "zoomout": info.zoomout.is_some(),

@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! cargo run --release -p opsurf-benches --example eigs_timing -- MESH|torus:50k|torus:200k \
-//!     [-k 100] [--threads 1] [--block 8] [--basis COLS] [--sigma S] [--galerkin]
+//!     [-k 100] [--threads 1] [--block 8] [--basis COLS] [--sigma S] [--tol T] [--target R] [--galerkin]
 //! ```
 //!
 //! The mesh is a file (OFF/OBJ/PLY) or one of the benchmark tori (`torus(1.0, 0.4, …)`, the
@@ -45,6 +45,8 @@ fn run() -> Result<(), String> {
             "--threads" => threads = value(&mut args, "--threads")?,
             "--block" => options.block_size = value(&mut args, "--block")?,
             "--basis" => options.basis_size = Some(value(&mut args, "--basis")?),
+            "--tol" => options.tol = value(&mut args, "--tol")?,
+            "--target" => options.residual_target = value(&mut args, "--target")?,
             "--sigma" => options.shift = Shift::Absolute(value(&mut args, "--sigma")?),
             "--galerkin" => galerkin = true,
             _ if source.is_none() => source = Some(a),
@@ -105,8 +107,8 @@ fn print_line(
     println!(
         "{{\"solver\":\"opsurf\",\"source\":\"{source}\",\"n\":{n},\"k\":{k},\"threads\":{threads},\
          \"block\":{},\"basis\":{},\"wall_s\":{wall:.3},\"factorization_s\":{:.3},\"solves_s\":{:.3},\
-         \"orthogonalization_s\":{:.3},\"rayleigh_ritz_s\":{:.3},\"other_s\":{:.3},\"factor_nnz\":{},\
-         \"iterations\":{},\"restarts\":{},\"solves\":{},\"extra_passes\":{},\"max_residual\":{:.2e},\
+         \"orthogonalization_s\":{:.3},\"rayleigh_ritz_s\":{:.3},\"refinement_s\":{:.3},\"other_s\":{:.3},\"factor_nnz\":{},\
+         \"iterations\":{},\"restarts\":{},\"solves\":{},\"extra_passes\":{},\"refinements\":{},\"max_residual\":{:.2e},\
          \"orthogonality_error\":{:.2e},\"lambda_k\":{lambda_k:.10e},\"peak_rss_before_mib\":{},\
          \"peak_rss_mib\":{}}}",
         options.block_size,
@@ -115,12 +117,14 @@ fn print_line(
         t.solves,
         t.orthogonalization,
         t.rayleigh_ritz,
-        t.total - t.factorization - t.solves - t.orthogonalization - t.rayleigh_ritz,
+        t.refinement,
+        t.total - t.factorization - t.solves - t.orthogonalization - t.rayleigh_ritz - t.refinement,
         info.factor_nnz,
         info.iterations,
         info.restarts,
         info.solves,
         info.extra_reorthogonalizations,
+        info.refinements,
         info.max_residual,
         info.orthogonality_error,
         mib(rss_before),

@@ -75,9 +75,18 @@ pub struct EigsOptions {
     /// The shift `σ < 0` (default `Shift::Relative(1.0)`).
     pub shift: Shift,
     /// Convergence tolerance relative to each Ritz value, as ARPACK: a pair converged when
-    /// `‖OP y − θ y‖_A ≤ tol · θ` (default `1e-13`, which gives scaled residuals of the
-    /// original problem around 1e-11). Must lie in `[1e-15, 1e-2]`.
+    /// `‖OP y − θ y‖_A ≤ tol · θ` (default `1e-10`). Must lie in `[1e-15, 1e-2]`. This bounds
+    /// the residual of the shift-inverted operator; the residual of `W φ = λ A φ` is then
+    /// measured and brought under [`EigsOptions::residual_target`] by refinement. Measured:
+    /// `1e-10` needs 5–15 % fewer solves than `1e-13` (torus 50k k = 50/100/200, igea k = 100)
+    /// and ends with scaled residuals of 1e-11–8e-11 after at most one refinement step.
     pub tol: f64,
+    /// Target of the measured scaled residual [`EigsInfo::max_residual`] (default `1e-10`).
+    /// The Lanczos test bounds the residual of the shift-inverted operator only; when the
+    /// residual measured on `W φ = λ A φ` is above this target, the pairs are refined by a
+    /// step of shift-inverted subspace iteration and Rayleigh–Ritz on the pencil (at most
+    /// two steps; [`EigsInfo::refinements`] reports them). Not an error when still missed.
+    pub residual_target: f64,
     /// Block size of the block Lanczos (default 8). Should be at least the largest expected
     /// eigenvalue multiplicity (e.g. the number of connected components). Larger blocks make
     /// each solve more efficient but need more Krylov vectors in total.
@@ -107,7 +116,8 @@ impl Default for EigsOptions {
     fn default() -> Self {
         Self {
             shift: Shift::Relative(1.0),
-            tol: 1e-13,
+            tol: 1e-10,
+            residual_target: 1e-10,
             block_size: 8,
             basis_size: None,
             max_restarts: 300,
@@ -124,6 +134,7 @@ impl fmt::Debug for EigsOptions {
         f.debug_struct("EigsOptions")
             .field("shift", &self.shift)
             .field("tol", &self.tol)
+            .field("residual_target", &self.residual_target)
             .field("block_size", &self.block_size)
             .field("basis_size", &self.basis_size)
             .field("max_restarts", &self.max_restarts)
@@ -156,6 +167,8 @@ pub struct Timings {
     pub orthogonalization: f64,
     /// Rayleigh–Ritz steps (projected eigenproblems, restarts and the final back-transform).
     pub rayleigh_ritz: f64,
+    /// Refinement steps after the Lanczos run (see [`EigsInfo::refinements`]).
+    pub refinement: f64,
     /// Everything (including the final residual check).
     pub total: f64,
 }
@@ -178,6 +191,9 @@ pub struct EigsInfo {
     pub solves: usize,
     /// Lanczos steps that needed a second full reorthogonalisation pass.
     pub extra_reorthogonalizations: usize,
+    /// Refinement steps taken after the Lanczos run because the measured residual was above
+    /// [`EigsOptions::residual_target`] (0 usually; each costs one solve per refined pair, counted in `solves`).
+    pub refinements: usize,
     /// Number of converged wanted eigenpairs (always `k` on success).
     pub converged: usize,
     /// `max_i ‖W φ_i − λ_i A φ_i‖ / (‖W φ_i‖ + |λ_i| ‖A φ_i‖)` (2-norms), measured on the

@@ -57,6 +57,18 @@
 //! relative to each Ritz value). Checks run once the basis holds 1.5 k columns and every k/4
 //! columns after that.
 //!
+//! **Refinement to a measured residual.** The test above bounds the shift-inverted residual
+//! r only; on the pencil, `(W − λA) φ = −θ⁻¹ (W − σA) r`, and `W − σA` amplifies the rounding
+//! noise r carries along high-frequency eigenvectors by up to `λ_max/λ` (10³–10⁴ on meshes with
+//! tiny triangles: igea, 134k vertices, had scaled residuals of 3e-10 at `tol = 1e-13`). So the
+//! residual `‖Wφ − λAφ‖/(‖Wφ‖ + λ‖Aφ‖)` of every pair is measured, and the pairs above
+//! `residual_target` (default 1e-10) take one step of shift-inverted subspace iteration,
+//! `y = OP φ (λ − σ)` (OP damps the error along the eigenvector of `λ_j` by
+//! `(λ − σ)/(λ_j − σ)`), A-orthogonalised against the other pairs, A-orthonormalised, then
+//! Rayleigh–Ritz on `(W, A)` itself. On igea this brings 3.2e-10 to 2.6e-11 for the cost of two
+//! solves. Since the residual no longer depends on the Lanczos test alone, the default `tol`
+//! is `1e-10`, which saves 5–15 % of the solves of `1e-13`.
+//!
 //! **Thick restart.** When the basis reaches `basis_size` columns, it is compressed in place to
 //! the `p = (k + m)/2` best Ritz vectors followed by the last block (Wu & Simon 2000); `T`
 //! becomes diagonal plus the last block's coupling (an arrow), and the iteration continues.

@@ -158,8 +158,10 @@ fn disconnected_mesh_has_one_null_mode_per_component() {
         assert!((basis.Lambda[i] - expected[i]).abs() < 1e-9 * expected[i], "pair {i}");
         assert!((basis.Lambda[i] - dense.Lambda[i]).abs() < 1e-9 * expected[i], "pair {i}");
     }
+    // The normwise backward error follows the Lanczos tolerance (1e-10 relative to θ):
+    // measured 7e-12 here, 3.5e-12 at tol = 1e-11, below 1e-12 at 1e-13.
     assert!(
-        info.max_residual < 1e-10 && info.max_backward_error < 1e-12 && info.orthogonality_error < 1e-10,
+        info.max_residual < 1e-10 && info.max_backward_error < 1e-11 && info.orthogonality_error < 1e-10,
         "{info:?}"
     );
 }
@@ -204,8 +206,50 @@ fn residual_and_orthogonality_at_5k() {
         assert_eq!(basis.k(), k);
         assert!(info.max_residual <= 1e-10, "k={k} {kind:?}: {info:?}");
         assert!(info.orthogonality_error <= 1e-10, "k={k} {kind:?}: {info:?}");
-        assert!(info.max_backward_error <= 1e-12, "k={k} {kind:?}: {info:?}");
+        // Measured 1.1e-12 at most (the default tol = 1e-10; below 1e-12 with 1e-13).
+        assert!(info.max_backward_error <= 1e-11, "k={k} {kind:?}: {info:?}");
         assert!(basis.Lambda.windows(2).all(|w| w[0] <= w[1]));
+    }
+}
+
+#[test]
+fn refinement_reaches_a_stricter_residual_target() {
+    // The Lanczos test bounds the shift-inverted residual; a target below what it delivers
+    // makes the solver refine the pairs that miss it (shift-inverted subspace iteration and
+    // Rayleigh–Ritz on the pencil), without changing the eigenvalues or the subspaces.
+    let mesh = bumpy_torus(100, 50);
+    let W = stiffness(&mesh);
+    for kind in [MassKind::Lumped, MassKind::Galerkin] {
+        let A = mass(&mesh, kind);
+        let d = diag(A.as_ref());
+        let m = || if kind == MassKind::Lumped { Mass::Diagonal(&d) } else { Mass::Sparse(A.as_ref()) };
+        // A looser Lanczos tolerance than the default leaves residuals of ~1e-10 to refine.
+        let tol = 1e-10;
+        let off = EigsOptions { residual_target: f64::INFINITY, tol, ..krylov() };
+        let (plain, pi) = eigs(W.as_ref(), m(), 60, &off).unwrap();
+        assert_eq!(pi.refinements, 0);
+        let target = pi.max_residual / 20.0;
+        let strict = EigsOptions { residual_target: target, tol, ..krylov() };
+        let (refined, ri) = eigs(W.as_ref(), m(), 60, &strict).unwrap();
+        eprintln!(
+            "{kind:?}: residual {:e} -> {:e} (target {target:e}), {ri:?}",
+            pi.max_residual, ri.max_residual
+        );
+        assert!(ri.refinements >= 1, "{ri:?}");
+        assert!(ri.solves > pi.solves && ri.solves <= pi.solves + 2 * 60, "{ri:?}");
+        assert!(ri.max_residual <= target, "{ri:?}");
+        assert!(ri.orthogonality_error <= pi.orthogonality_error.max(1e-13), "{ri:?}");
+        for (a, b) in plain.Lambda.iter().zip(&refined.Lambda) {
+            assert!((a - b).abs() <= 1e-11 * b.abs().max(1.0), "{a} vs {b}");
+        }
+        for c in clusters(&plain.Lambda, 1e-6) {
+            let s = subspace_sine(
+                A.as_ref(),
+                plain.Phi.as_ref().subcols(c.start, c.len()),
+                refined.Phi.as_ref().subcols(c.start, c.len()),
+            );
+            assert!(s < 1e-8, "{kind:?} cluster {c:?}: sin θ = {s:e}");
+        }
     }
 }
 
@@ -320,6 +364,13 @@ fn clear_errors_on_bad_input() {
         eigs(W.as_ref(), Mass::Diagonal(&d), 3, &tol),
         Err(Error::InvalidOption { name: "tol", .. })
     ));
+    for bad in [0.0, -1.0, f64::NAN] {
+        let target = EigsOptions { residual_target: bad, ..o.clone() };
+        assert!(matches!(
+            eigs(W.as_ref(), Mass::Diagonal(&d), 3, &target),
+            Err(Error::InvalidOption { name: "residual_target", .. })
+        ));
+    }
     // No restart allowed and a basis too small to converge at once: an error, never a partial result.
     let big = icosphere(4);
     let tight = EigsOptions { max_restarts: 0, block_size: 2, basis_size: Some(30), ..krylov() };

@@ -59,11 +59,11 @@ pub(crate) fn sizes(n: usize, k: usize, options: &EigsOptions) -> Option<(usize,
     (m >= k + 2 * b).then_some((b, m))
 }
 
-fn col(M: MatRef<'_, f64>, j: usize) -> &[f64] {
+pub(crate) fn col(M: MatRef<'_, f64>, j: usize) -> &[f64] {
     M.col(j).try_as_col_major().expect("columns of a faer Mat are contiguous").as_slice()
 }
 
-fn col_mut(M: MatMut<'_, f64>, j: usize) -> &mut [f64] {
+pub(crate) fn col_mut(M: MatMut<'_, f64>, j: usize) -> &mut [f64] {
     M.col_mut(j).try_as_col_major_mut().expect("columns of a faer Mat are contiguous").as_slice_mut()
 }
 
@@ -557,7 +557,7 @@ pub(crate) fn gemm_tn(mut out: MatMut<'_, f64>, V: MatRef<'_, f64>, X: MatRef<'_
 }
 
 /// `W −= V H`, by row chunks.
-fn gemm_sub(W: MatMut<'_, f64>, V: MatRef<'_, f64>, H: MatRef<'_, f64>, threads: usize) {
+pub(crate) fn gemm_sub(W: MatMut<'_, f64>, V: MatRef<'_, f64>, H: MatRef<'_, f64>, threads: usize) {
     let c = V.ncols();
     for_row_chunks(W, threads, |r0, w| {
         let rows = w.nrows();
@@ -566,7 +566,7 @@ fn gemm_sub(W: MatMut<'_, f64>, V: MatRef<'_, f64>, H: MatRef<'_, f64>, threads:
 }
 
 /// `V[:, 0..p] ← V[:, 0..m] · S` in place (S is m × p, p ≤ m), by row blocks.
-fn compress(V: MatMut<'_, f64>, m: usize, S: MatRef<'_, f64>, threads: usize) {
+pub(crate) fn compress(V: MatMut<'_, f64>, m: usize, S: MatRef<'_, f64>, threads: usize) {
     let p = S.ncols();
     for_row_chunks(V, threads, |_, mut Vc| {
         let n = Vc.nrows();
@@ -630,7 +630,7 @@ fn block_qr(
 /// One column-equilibrated Cholesky QR pass in the A-inner product: `X ← X R⁻¹` with
 /// `Rᵀ R = Xᵀ A X`. Returns false (leaving X partly updated) when a column is numerically
 /// dependent or the Gram matrix too ill-conditioned for the pass to be accurate.
-fn cholqr_pass(
+pub(crate) fn cholqr_pass(
     mut X: MatMut<'_, f64>,
     AX: &mut Mat<f64>,
     mass: &MassOp<'_>,

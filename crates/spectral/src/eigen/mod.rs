@@ -6,6 +6,7 @@
 
 mod dense;
 mod lanczos;
+mod refine;
 mod rng;
 mod shift_invert;
 
@@ -28,6 +29,9 @@ pub const SIGN_RULE: &str = "the first entry with |phi_i| >= max_j |phi_j| / 2 i
 
 /// Above this size the dense path is refused (it would need n² doubles).
 const DENSE_MAX: usize = 12_000;
+
+/// At most this many refinement steps (each usually gains several digits: one suffices).
+const MAX_REFINEMENTS: usize = 2;
 
 /// Eigenvalues with `|λ| ≤ NULL_MODE · max|λ|` count as null modes in [`EigsInfo::max_residual`].
 const NULL_MODE: f64 = 1e-8;
@@ -125,8 +129,9 @@ pub fn eigs(
     let mut timings = Timings::default();
     let krylov = lanczos::sizes(n, k, options);
     let use_dense = n <= options.dense_threshold || krylov.is_none();
-    let (mut Lambda, mut Phi, method, sigma, iterations, restarts, solves);
-    let (mut factor_nnz, mut extra) = (0, 0);
+    let (mut Lambda, mut Phi, method, sigma, iterations, restarts, mut solves);
+    let (mut factor_nnz, mut extra, mut refinements) = (0, 0, 0);
+    let acc;
     if use_dense {
         if n > DENSE_MAX {
             return Err(Error::NoSuitableMethod { k, n });
@@ -135,6 +140,8 @@ pub fn eigs(
         let (l, p) = dense::dense_eigs(W, &mass, k)?;
         timings.rayleigh_ritz = t0.elapsed().as_secs_f64();
         (Lambda, Phi, method, sigma, iterations, restarts, solves) = (l, p, Method::Dense, 0.0, 0, 0, 0);
+        sort_ascending(&mut Lambda, &mut Phi);
+        acc = accuracy(W, &mass, &Lambda, Phi.as_ref(), options.par);
     } else {
         let s = match options.shift {
             Shift::Relative(c) => -c * 4.0 * std::f64::consts::PI / mass.total(),
@@ -148,16 +155,36 @@ pub fn eigs(
         timings.factorization = t0.elapsed().as_secs_f64();
         let out = lanczos::block_lanczos(&mut op, &mass, n, k, options, &mut timings)?;
         factor_nnz = op.factor_nnz();
-        drop(op);
         Lambda = out.theta.iter().map(|&t| s + 1.0 / t).collect();
         Phi = out.X;
         extra = out.extra_passes;
         (method, sigma, iterations, restarts, solves) =
             (Method::BlockLanczos, s, out.iterations, out.restarts, out.solves);
+        sort_ascending(&mut Lambda, &mut Phi);
+        let mut a = accuracy(W, &mass, &Lambda, Phi.as_ref(), options.par);
+        // The Lanczos test bounds the shift-inverted residual; refine when the measured one
+        // of the pencil misses the target (see `refine`).
+        while a.max_residual() > options.residual_target && refinements < MAX_REFINEMENTS {
+            let t0 = Instant::now();
+            let J: Vec<usize> = (0..k).filter(|&j| a.residuals[j] > options.residual_target).collect();
+            let done = refine::refine(&mut op, W, &mass, s, &mut Lambda, &mut Phi, &J, options.par)?;
+            timings.refinement += t0.elapsed().as_secs_f64();
+            if !done {
+                break;
+            }
+            refinements += 1;
+            solves += J.len();
+            if Lambda.is_sorted() {
+                remeasure(W, &mass, &Lambda, Phi.as_ref(), &J, options.par, &mut a);
+            } else {
+                sort_ascending(&mut Lambda, &mut Phi);
+                a = accuracy(W, &mass, &Lambda, Phi.as_ref(), options.par);
+            }
+        }
+        acc = a;
     }
-    sort_ascending(&mut Lambda, &mut Phi);
+    // The sign rule flips columns only: the accuracy measured above is unchanged.
     apply_sign_rule(Phi.as_mut());
-    let acc = accuracy(W, &mass, &Lambda, Phi.as_ref(), options.par);
     timings.total = start.elapsed().as_secs_f64();
     let info = EigsInfo {
         method,
@@ -167,10 +194,11 @@ pub fn eigs(
         restarts,
         solves,
         extra_reorthogonalizations: extra,
+        refinements,
         converged: k,
-        max_residual: acc.max_residual,
-        max_backward_error: acc.max_backward_error,
-        orthogonality_error: acc.orthogonality_error,
+        max_residual: acc.max_residual(),
+        max_backward_error: acc.max_backward_error(),
+        orthogonality_error: acc.orthogonality_error(),
         timings,
     };
     Ok((Basis { Lambda, Phi, diagonal_mass: A.is_diagonal() }, info))
@@ -207,6 +235,12 @@ fn validate(
         return Err(Error::InvalidOption {
             name: "tol",
             reason: format!("{} is outside [1e-15, 1e-2]", options.tol),
+        });
+    }
+    if options.residual_target.is_nan() || options.residual_target <= 0.0 {
+        return Err(Error::InvalidOption {
+            name: "residual_target",
+            reason: format!("{} is not positive (use infinity to never refine)", options.residual_target),
         });
     }
     if options.block_size == 0 {
@@ -275,19 +309,44 @@ pub(crate) fn apply_sign_rule(mut Phi: MatMut<'_, f64>) {
     }
 }
 
-/// Accuracy measured on the result.
-struct Accuracy {
-    max_residual: f64,
-    max_backward_error: f64,
-    orthogonality_error: f64,
-}
-
 /// The 1-norm (max absolute column sum) of a sparse matrix.
 fn norm_1(M: SparseColMatRef<'_, usize, f64>) -> f64 {
     (0..M.ncols()).map(|j| M.val_of_col(j).iter().map(|v| v.abs()).sum::<f64>()).fold(0.0, f64::max)
 }
 
-/// Residuals and A-orthogonality of the computed pairs (see [`EigsInfo`]).
+/// Accuracy measured on the result, per pair, so that refined pairs can be re-measured alone.
+struct Accuracy {
+    /// The scaled residual of each pair (0 for the null modes).
+    residuals: Vec<f64>,
+    /// The normwise backward error of each pair.
+    backward: Vec<f64>,
+    /// `Φᵀ A Φ` (k × k).
+    gram: Mat<f64>,
+}
+
+impl Accuracy {
+    fn max_residual(&self) -> f64 {
+        self.residuals.iter().fold(0.0, |m: f64, &r| m.max(r))
+    }
+
+    fn max_backward_error(&self) -> f64 {
+        self.backward.iter().fold(0.0, |m: f64, &r| m.max(r))
+    }
+
+    fn orthogonality_error(&self) -> f64 {
+        let k = self.gram.nrows();
+        let mut orth = 0.0_f64;
+        for j in 0..k {
+            for i in 0..k {
+                let e = self.gram[(i, j)] - if i == j { 1.0 } else { 0.0 };
+                orth = orth.max(e.abs());
+            }
+        }
+        orth
+    }
+}
+
+/// Residuals and A-orthogonality of all computed pairs (see [`EigsInfo`]).
 fn accuracy(
     W: SparseColMatRef<'_, usize, f64>,
     mass: &MassOp<'_>,
@@ -295,30 +354,53 @@ fn accuracy(
     Phi: MatRef<'_, f64>,
     par: Par,
 ) -> Accuracy {
-    let (n, k) = (Phi.nrows(), Phi.ncols());
+    let k = Phi.ncols();
+    let mut acc = Accuracy { residuals: vec![0.0; k], backward: vec![0.0; k], gram: Mat::zeros(k, k) };
+    let all: Vec<usize> = (0..k).collect();
+    remeasure(W, mass, Lambda, Phi, &all, par, &mut acc);
+    acc
+}
+
+/// Re-measures the pairs `cols` of `acc` (their residuals, and their rows and columns of the
+/// Gram matrix).
+fn remeasure(
+    W: SparseColMatRef<'_, usize, f64>,
+    mass: &MassOp<'_>,
+    Lambda: &[f64],
+    Phi: MatRef<'_, f64>,
+    cols: &[usize],
+    par: Par,
+    acc: &mut Accuracy,
+) {
+    let n = Phi.nrows();
     let w_norm = norm_1(W);
     let a_norm = match mass {
         MassOp::Diag(d) => d.iter().fold(0.0, |m: f64, x| m.max(x.abs())),
         MassOp::Sparse(A) => norm_1(*A),
     };
     let lambda_max = Lambda.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
-    let (mut max_residual, mut max_backward_error) = (0.0_f64, 0.0_f64);
     // Column chunks keep the extra memory at n × CHUNK.
     const CHUNK: usize = 16;
-    let mut WP = Mat::<f64>::zeros(n, CHUNK.min(k));
-    let mut AP = Mat::<f64>::zeros(n, CHUNK.min(k));
-    let mut G = Mat::<f64>::zeros(k, k);
-    let mut c0 = 0;
-    while c0 < k {
-        let c = CHUNK.min(k - c0);
-        let P = Phi.subcols(c0, c);
+    let width = CHUNK.min(cols.len());
+    let (mut P, mut WP, mut AP) =
+        (Mat::<f64>::zeros(n, width), Mat::<f64>::zeros(n, width), Mat::<f64>::zeros(n, width));
+    let mut G = Mat::<f64>::zeros(Phi.ncols(), width);
+    for chunk in cols.chunks(CHUNK) {
+        let c = chunk.len();
+        for (jj, &j) in chunk.iter().enumerate() {
+            P.col_mut(jj).copy_from(Phi.col(j));
+        }
+        let p = P.as_ref().subcols(0, c);
         let mut wp = WP.as_mut().subcols_mut(0, c);
         let mut ap = AP.as_mut().subcols_mut(0, c);
-        sparse_dense_matmul(wp.rb_mut(), Accum::Replace, W, P, 1.0, par);
-        mass.apply(P, ap.rb_mut(), par);
-        lanczos::gemm_tn(G.as_mut().subcols_mut(c0, c), Phi, ap.rb(), par.degree().max(1));
-        for jj in 0..c {
-            let j = c0 + jj;
+        sparse_dense_matmul(wp.rb_mut(), Accum::Replace, W, p, 1.0, par);
+        mass.apply(p, ap.rb_mut(), par);
+        lanczos::gemm_tn(G.as_mut().subcols_mut(0, c), Phi, ap.rb(), par.degree().max(1));
+        for (jj, &j) in chunk.iter().enumerate() {
+            for i in 0..Phi.ncols() {
+                acc.gram[(i, j)] = G[(i, jj)];
+                acc.gram[(j, i)] = G[(i, jj)];
+            }
             let l = Lambda[j];
             let (mut r2, mut w2, mut a2, mut p2) = (0.0, 0.0, 0.0, 0.0);
             for i in 0..n {
@@ -330,22 +412,10 @@ fn accuracy(
             }
             let r = r2.sqrt();
             let backward = (w_norm + l.abs() * a_norm) * p2.sqrt();
-            if backward > 0.0 {
-                max_backward_error = max_backward_error.max(r / backward);
-            }
+            acc.backward[j] = if backward > 0.0 { r / backward } else { 0.0 };
             // The relative residual is meaningless for the null modes (0 / 0): skip them.
-            if l.abs() > NULL_MODE * lambda_max {
-                max_residual = max_residual.max(r / (w2.sqrt() + l.abs() * a2.sqrt()));
-            }
-        }
-        c0 += c;
-    }
-    let mut orth = 0.0_f64;
-    for j in 0..k {
-        for i in 0..k {
-            let e = G[(i, j)] - if i == j { 1.0 } else { 0.0 };
-            orth = orth.max(e.abs());
+            acc.residuals[j] =
+                if l.abs() > NULL_MODE * lambda_max { r / (w2.sqrt() + l.abs() * a2.sqrt()) } else { 0.0 };
         }
     }
-    Accuracy { max_residual, max_backward_error, orthogonality_error: orth }
 }

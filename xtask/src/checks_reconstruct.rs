@@ -18,10 +18,10 @@ use std::time::Instant;
 
 /// Tolerance of (a) on the relative area error (the issue's 1e-9).
 const FULL_TOLERANCE: f64 = 1e-9;
-/// Tolerance of (a) on the relative squared-length error. The issue asks 1e-9; lion-03 reaches
-/// only 6.2e-7 (every other pose ≤ 1e-12): a known gap, not yet investigated, reported here
-/// rather than hidden.
-const LENGTH_TOLERANCE: f64 = 1e-6;
+/// Tolerance of (a) on the relative squared-length error (the issue's 1e-9; the length system
+/// stacked with the Heron equations of the recovered areas reaches ≤ 1e-13 on every pose,
+/// lion-03 included, where G alone stalls at 1e-7).
+const LENGTH_TOLERANCE: f64 = 1e-9;
 
 fn max_rel(a: &[f64], b: &[f64]) -> f64 {
     let m = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));

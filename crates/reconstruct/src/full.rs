@@ -10,6 +10,11 @@
 //!   edges of each face T of e; square `|E| × |E|`.
 //!
 //! Both are solved by [`crate::lsq`]'s corrected semi-normal equations with rank detection.
+//! The lengths are then refined by Gauss–Newton on G stacked with the Heron equations of the
+//! recovered areas (`16 a_T² = 2(x₀x₁ + x₁x₂ + x₂x₀) − (x₀² + x₁² + x₂²)`): G alone is badly
+//! conditioned on meshes with slivers (σ_min/σ_max ≈ 2e-7 on the Sumner lion, whose face areas
+//! span 6.8e-8 … 1.2e-3), where the rounding of the operator entries alone costs 1e-7 relative
+//! error; the stacked system brings every Sumner pose to ≤ 1.2e-13.
 //! The octahedron (all vertex degrees even) has a one-dimensional area null space
 //! (alternating ±1 over the face 2-colouring): the answer is completed by the prior
 //! (`s · a_M`, s the total-area ratio, which the data determine exactly) or an error is
@@ -224,7 +229,8 @@ pub fn recover_areas(
 }
 
 /// Recovers the target squared edge lengths from the full-basis conformal operator and the
-/// target areas (spec §3.3 step 2): `G(a) x = (S_W)_{ij}`.
+/// target areas (spec §3.3 step 2): `G(a) x = (S_W)_{ij}`, then Gauss–Newton steps on G stacked
+/// with the Heron equations of `areas` (see the module docs).
 ///
 /// `areas` are the target areas (from [`recover_areas`]); non-positive ones are clamped to
 /// `1e-12 · max a` before building G (spec §8.4), which makes the answer inexact there.
@@ -264,7 +270,8 @@ pub fn recover_lengths(
     let x_M = topo.squared_lengths(base.positions());
     let s = a.iter().sum::<f64>() / a_M.iter().sum::<f64>();
     let prior: Vec<f64> = x_M.iter().map(|x| s * x).collect();
-    let (x, info) = lsq::solve("length", &G, &off, &prior, options)?;
+    let (mut x, mut info) = lsq::solve("length", &G, &off, &prior, options)?;
+    heron_refinement(topo, &G, &off, &a, &mut x, &mut info, options)?;
     let non_positive = x.iter().enumerate().filter(|(_, v)| !(**v > 0.0)).map(|(e, _)| e).collect();
     let heron = topo.heron_areas(&x);
     let triangle_violations = heron.iter().enumerate().filter(|(_, h)| h.is_none()).map(|(t, _)| t).collect();
@@ -272,4 +279,68 @@ pub fn recover_lengths(
         heron.iter().zip(areas).map(|(h, a)| h.map_or(f64::INFINITY, |h| (h - a).abs())).fold(0.0, f64::max)
             / amax.max(f64::MIN_POSITIVE);
     Ok(LengthRecovery { squared_lengths: x, info, non_positive, triangle_violations, heron_deviation })
+}
+
+/// Gauss–Newton refinement of the squared lengths on the length system stacked with the Heron
+/// equations of the known areas, `f_T(x) = (Q_T(x) − 16 a_T²)/(32 a_T²) = 0`,
+/// `Q_T = 2(x₀x₁ + x₁x₂ + x₂x₀) − (x₀² + x₁² + x₂²)` (= 16 Heron², so `f_T ≈ (Heron − a)/a`),
+/// `∂f_T/∂x_e = (x_o1 + x_o2 − x_e)/(16 a_T²)`, the same scale as G's `±1/(8 a_T)`.
+///
+/// G alone is badly conditioned on meshes with slivers (σ_min/σ_max ≈ 2e-7 after column
+/// scaling on the Sumner lion: rounding of the operator entries alone gives 1e-7 relative
+/// error in x); the areas, recovered to 1e-15 by the well-conditioned area system, pin one
+/// combination of each face's lengths and remove those near-null directions. For exact data
+/// both systems have the same solution; for inconsistent data this is the least-squares
+/// compromise of both. Steps stop when they no longer shrink; a step that raises the
+/// stacked residual is not taken.
+fn heron_refinement(
+    topo: &Topology,
+    G: &RowMatrix,
+    off: &[f64],
+    a: &[f64],
+    x: &mut [f64],
+    info: &mut LsqInfo,
+    options: &LsqOptions,
+) -> Result<()> {
+    let fe = topo.face_edges();
+    let residual = |x: &[f64]| -> Vec<f64> {
+        let mut r: Vec<f64> = G.apply(x).iter().zip(off).map(|(g, b)| b - g).collect();
+        r.extend(fe.iter().zip(a).map(|(f, &at)| {
+            let [p, q, s] = f.map(|e| x[e as usize]);
+            let Q = 2.0 * (p * q + q * s + s * p) - (p * p + q * q + s * s);
+            -(Q - 16.0 * at * at) / (32.0 * at * at)
+        }));
+        r
+    };
+    let norm = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let opts = LsqOptions { detect_rank: false, ..*options };
+    let mut r = residual(x);
+    let mut rn = norm(&r);
+    let mut prev_step = f64::INFINITY;
+    for _ in 0..4 {
+        let mut rows = G.rows.clone();
+        rows.extend(fe.iter().zip(a).map(|(f, &at)| {
+            let xs = f.map(|e| x[e as usize]);
+            (0..3)
+                .map(|k| (f[k] as usize, (xs[(k + 1) % 3] + xs[(k + 2) % 3] - xs[k]) / (16.0 * at * at)))
+                .collect()
+        }));
+        let J = RowMatrix { n_cols: G.n_cols, rows };
+        let (dx, _) = lsq::solve("length (Heron-augmented)", &J, &r, &vec![0.0; x.len()], &opts)?;
+        let xn: Vec<f64> = x.iter().zip(&dx).map(|(v, d)| v + d).collect();
+        let r_new = residual(&xn);
+        let rn_new = norm(&r_new);
+        let step = norm(&dx);
+        if !(rn_new <= rn) || !(step < prev_step) {
+            break;
+        }
+        x.copy_from_slice(&xn);
+        (r, rn, prev_step) = (r_new, rn_new, step);
+        info.refinements += 1;
+        if step <= 4.0 * f64::EPSILON * norm(x) {
+            break;
+        }
+    }
+    info.relative_residual = G.relative_residual(x, off);
+    Ok(())
 }

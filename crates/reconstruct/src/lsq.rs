@@ -8,8 +8,10 @@
 //!    row), with `δ = 1e-12 · max diag K`;
 //! 3. rank detection: block inverse iteration with that factor gives the smallest eigenvalues
 //!    μ of K; an eigenvalue below `rank_tol · ‖K‖` is a null direction;
-//! 4. refinement from the prior x₀: `x ← x + (K + δI)⁻¹ N'ᵀ (b − N' x)` until the step stalls.
-//!    The residual is recomputed from N, so the attainable accuracy is that of a backward-stable
+//! 4. refinement from the prior x₀: conjugate gradients on `K x = N'ᵀ b` preconditioned by
+//!    `(K + δI)⁻¹` (iterated Tikhonov accelerated by CG: it converges even when the smallest
+//!    eigenvalue of K is below δ, where the plain iteration stalls), with the exact residual
+//!    recomputed from N every 10 steps, so the attainable accuracy is that of a backward-stable
 //!    solver for `cond(N) ≲ 1e7`; components along exact null directions are never changed, so
 //!    a rank-deficient system returns the least-squares solution that agrees with the prior
 //!    there.
@@ -31,8 +33,15 @@ pub(crate) struct RowMatrix {
 }
 
 impl RowMatrix {
-    fn apply(&self, x: &[f64]) -> Vec<f64> {
+    pub(crate) fn apply(&self, x: &[f64]) -> Vec<f64> {
         self.rows.iter().map(|r| r.iter().map(|&(c, v)| v * x[c]).sum()).collect()
+    }
+
+    /// `‖N x − b‖ / ‖b‖`.
+    pub(crate) fn relative_residual(&self, x: &[f64], b: &[f64]) -> f64 {
+        let r2: f64 = self.apply(x).iter().zip(b).map(|(a, bb)| (bb - a) * (bb - a)).sum();
+        let b2: f64 = b.iter().map(|v| v * v).sum();
+        (r2 / b2.max(f64::MIN_POSITIVE)).sqrt()
     }
 
     fn apply_t(&self, y: &[f64]) -> Vec<f64> {
@@ -68,13 +77,14 @@ pub struct LsqOptions {
     pub rank_policy: RankPolicy,
     /// Run the rank detection (default true; costs about 30 triangular solve pairs).
     pub detect_rank: bool,
-    /// Maximum refinement steps (default 30).
+    /// Maximum refinement (preconditioned CG) steps (default 100; well-conditioned systems stop
+    /// after a few).
     pub max_refinements: usize,
 }
 
 impl Default for LsqOptions {
     fn default() -> Self {
-        Self { rank_tol: 1e-14, rank_policy: RankPolicy::Regularise, detect_rank: true, max_refinements: 30 }
+        Self { rank_tol: 1e-14, rank_policy: RankPolicy::Regularise, detect_rank: true, max_refinements: 100 }
     }
 }
 
@@ -198,33 +208,72 @@ pub(crate) fn solve(
             });
         }
     }
-    // Refinement in scaled unknowns x' = D⁻¹ x.
+    // Refinement in scaled unknowns x' = D⁻¹ x: conjugate gradients on `K x' = N'ᵀ b` from
+    // the prior, preconditioned by the shifted factor `(K + δI)⁻¹`. The preconditioned
+    // spectrum is `μ/(μ + δ)`; plain refinement (x ← x + (K + δI)⁻¹ N'ᵀ r) converges like
+    // `(δ/(μ_min + δ))^it` and stalls when μ_min ≲ δ (the Sumner lion's length system:
+    // μ_min ≈ 5e-14 < δ = 1e-12, 6e-7 relative error after 30 steps); CG needs about
+    // `√(δ/μ_min)` steps per digit instead.
     let mut xs: Vec<f64> = x0.iter().zip(&d).map(|(x, di)| x / di).collect();
     let bnorm = b.iter().map(|v| v * v).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
-    let mut prev_res = f64::INFINITY;
-    for it in 0..options.max_refinements {
-        let r: Vec<f64> = Ns.apply(&xs).iter().zip(b).map(|(a, bb)| bb - a).collect();
-        let rn = r.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let g = Ns.apply_t(&r);
-        let mut rhs = Col::<f64>::from_fn(n, |i| g[i]);
-        llt.solve_in_place(rhs.as_mut());
+    let precond = |g: &[f64]| -> Vec<f64> {
+        let mut z = Col::<f64>::from_fn(n, |i| g[i]);
+        llt.solve_in_place(z.as_mut());
         // Rounding noise along null directions is amplified by 1/δ: keep the prior there.
         for v in &null_scaled {
-            let c: f64 = (0..n).map(|i| v[i] * rhs[i]).sum();
+            let c: f64 = (0..n).map(|i| v[i] * z[i]).sum();
             for i in 0..n {
-                rhs[i] -= c * v[i];
+                z[i] -= c * v[i];
             }
         }
-        let step = (0..n).map(|i| rhs[i] * rhs[i]).sum::<f64>().sqrt();
-        let xn = xs.iter().map(|v| v * v).sum::<f64>().sqrt();
-        for i in 0..n {
-            xs[i] += rhs[i];
-        }
-        info.refinements = it + 1;
-        if step <= 1e-15 * xn || (rn >= prev_res * 0.999 && it > 2) {
+        (0..n).map(|i| z[i]).collect()
+    };
+    let dotv = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let normal_residual = |xs: &[f64]| {
+        let r: Vec<f64> = Ns.apply(xs).iter().zip(b).map(|(a, bb)| bb - a).collect();
+        Ns.apply_t(&r)
+    };
+    let mut g = normal_residual(&xs);
+    let mut z = precond(&g);
+    let mut p = z.clone();
+    let mut rz = dotv(&g, &z);
+    // Stop after three consecutive steps below 4 ε ‖x‖: the preconditioned residual norm is
+    // no criterion (the small eigenvalues, which converge last, hardly contribute to it).
+    let mut small_steps = 0;
+    for it in 0..options.max_refinements {
+        if !(rz > 0.0) {
             break;
         }
-        prev_res = rn;
+        let q = Ns.apply_t(&Ns.apply(&p));
+        let pq = dotv(&p, &q);
+        if !(pq > 0.0) {
+            break;
+        }
+        let alpha = rz / pq;
+        for i in 0..n {
+            xs[i] += alpha * p[i];
+        }
+        info.refinements = it + 1;
+        let step = alpha.abs() * dotv(&p, &p).sqrt();
+        small_steps = if step <= 4.0 * f64::EPSILON * dotv(&xs, &xs).sqrt() { small_steps + 1 } else { 0 };
+        if small_steps == 3 {
+            break;
+        }
+        // The exact normal residual every 10 steps (no drift of the recursion).
+        if (it + 1) % 10 == 0 {
+            g = normal_residual(&xs);
+        } else {
+            for i in 0..n {
+                g[i] -= alpha * q[i];
+            }
+        }
+        z = precond(&g);
+        let rz_new = dotv(&g, &z);
+        let beta = rz_new / rz;
+        rz = rz_new;
+        for i in 0..n {
+            p[i] = z[i] + beta * p[i];
+        }
     }
     let x: Vec<f64> = xs.iter().zip(&d).map(|(x, di)| x * di).collect();
     let r: Vec<f64> = N.apply(&x).iter().zip(b).map(|(a, bb)| bb - a).collect();

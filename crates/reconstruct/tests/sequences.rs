@@ -29,7 +29,7 @@ fn max_rel(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn full_basis_recovery_of_a_lion_and_a_horse_pose() {
-    for (folder, pose) in [("lion_poses", "lion-05"), ("horse_gallop", "horse-gallop-0013")] {
+    for (folder, pose) in [("lion_poses", "lion-03"), ("horse_gallop", "horse-gallop-0013")] {
         let Some(seq) = load(folder) else {
             eprintln!("skipping: no shared data for {folder}");
             return;

@@ -5,7 +5,7 @@
 //!   relative to the reference pose (`A_M V = A_N`, `A_M R = W_N`): max relative error ≤ 1e-9;
 //!
 //! Issue 5 (b) (reconstruction from truncated operators on these poses) is not a verify group
-//! yet: the global solver does not reach the poses (see the slow test
+//! yet: the global solver improves on the base but does not reach the poses (see the slow test
 //! `crates/reconstruct/tests/sequences.rs`).
 
 use crate::verify::Check;

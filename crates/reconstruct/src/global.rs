@@ -50,16 +50,29 @@ pub struct OperatorTerm<'a> {
 #[derive(Clone, Debug)]
 pub struct GlobalOptions {
     /// The k schedule (each ≤ the terms' K); empty (default): `K/4, K/2, K` (those ≥ 5).
+    /// On the Sumner poses the coarse levels are strongly under-determined (4·k(k+1)/2
+    /// equations for 3n unknowns) and fit their few equations by distortions that the finer
+    /// levels do not undo: lion-03 at K = 50 ends at 0.1142 RMS/√area with `10, 25, 50` and at
+    /// 0.1064 with `50` alone (same LM budget per level); pass `vec![K]` there.
     pub levels: Vec<usize>,
-    /// Levenberg–Marquardt options per level (default: 30 iterations, 60 CG steps at tolerance
-    /// 1e-6, initial damping 0.1·‖J‖²_P — the start is far from the solution, where the
-    /// Gauss–Newton model overestimates the decrease and smaller dampings are rejected).
+    /// Levenberg–Marquardt options per level (default: 30 iterations, 100 CG steps at
+    /// tolerance 1e-6, initial damping 1e-3·‖J‖²_P). The damping must be allowed to fall
+    /// well below ‖J‖²: Nielsen's update shrinks it only for gain ratios near 1, and the pose
+    /// directions have curvatures far below the largest one. With 0.1·‖J‖²_P the damping
+    /// stayed at ≈ 3e-2·‖J‖²_P on lion-03 (k = 50) and the intrinsic cost stalled at 5.8e-4
+    /// (RMS/√area 0.1064); with 1e-3 and 100 CG steps it reaches 3.4e-5 (0.0995).
     pub lm: LmOptions,
     /// Match each offset term as an *extrinsic difference*: `Yᵀ(O(X_t) − O(X))Y ≈ O*_t − O*`,
     /// against the intrinsic term of the same kind and the same basis, weighted by
-    /// `1/‖O*_t − O*‖` instead of `1/‖O*_t‖` (default true). The plain offset term is dominated
-    /// by its intrinsic part (`A_t ≈ A + 2t H A`), so that the extrinsic signal is `O(t)` of
-    /// its weight; the difference form weighs it as much as the intrinsic terms.
+    /// `1/‖O*_t − O*‖` instead of `1/‖O*_t‖` (default false). The plain offset term is
+    /// dominated by its intrinsic part (`A_t ≈ A + 2t H A`), so that the extrinsic signal is
+    /// `O(t)` of its weight; the difference form weighs it as much as the intrinsic terms. On
+    /// scanned meshes, however, the difference `O(X_t) − O(X)` is dominated by the
+    /// triangle-scale variation of the vertex normals, which smooth moves cannot reproduce:
+    /// on lion-03 (k = 50, t from shape-diff's rule) the conformal difference starts at 0.9
+    /// relative residual, ends at 0.83 and the pose does not move (0.1172 → 0.1171 RMS/√area),
+    /// while the plain terms in the same basis reach 0.0997. Hence off by default; it works on
+    /// smooth synthetic shapes.
     pub extrinsic_difference: bool,
     /// Multipliers of the term weights, one per term (empty: all 1).
     pub term_weights: Vec<f64>,
@@ -87,12 +100,12 @@ impl Default for GlobalOptions {
             levels: Vec::new(),
             lm: LmOptions {
                 max_iterations: 30,
-                max_cg: 60,
+                max_cg: 100,
                 cg_tol: 1e-6,
-                lambda0: 1e-1,
+                lambda0: 1e-3,
                 ..LmOptions::default()
             },
-            extrinsic_difference: true,
+            extrinsic_difference: false,
             term_weights: Vec::new(),
             rigidity: Vec::new(),
             sobolev_shift: Some(1e-2),

@@ -89,21 +89,31 @@
 //! * The bounds of the truncated problems are handled by a simple active set (fix violators at
 //!   the floor, re-solve), not a full NNLS with multiplier checks; lengths are checked against
 //!   the triangle inequality but not projected onto it.
-//! * The global reconstruction on the Sumner poses (large limb motions, n = 5k–8k) is not
-//!   achieved yet. Diagnosis (lion-03, k = 50, 10 LM × 20 CG per level k = 10, 25, 50):
-//!   with the Euclidean LM damping the solver lowers the operator energy 5–50× by moving few
-//!   vertices locally while the vertex error does not move in the 4th digit (0.1172 → 0.1171
-//!   RMS/√area from the base; 0.0293 → 0.0293 even when started three quarters of the way to
-//!   the pose) — a conditioning problem of the metric of the steps, not only of the
-//!   initialisation. The operators do carry the pose: at the base the relative residuals are
-//!   V 0.086, R 0.25, offset V 0.083, offset R 0.32, and `‖V_t − V‖/‖V‖` = 0.10. Three options
-//!   address it ([`GlobalOptions`]): the Sobolev damping metric (default; the first setting
-//!   that moves the vertex error: 0.0293 → 0.0281 from three quarters of the way, σ = 1e-2),
-//!   the extrinsic difference form of the offset terms (default) and an ARAP prior
-//!   (`rigidity`, off by default). From the base with σ = 1e-3 (same schedule): intrinsic
-//!   only 0.1172 → **0.0917**, intrinsic + offset (difference form) 0.1172 → 0.1123 — the
-//!   offset version does **not** beat the intrinsic one yet: its offset-R difference term stays
-//!   at 0.75 relative residual and dominates the cost. k = 100, 200 were not measured.
+//! * The global reconstruction on the Sumner poses (issue 5 (b)) improves on the base but
+//!   stays far from the pose, and the offset terms gain little over the intrinsic ones.
+//!   Measured (single level at k, 15 LM × ≤ 100 CG, default damping, t from shape-diff's
+//!   offset rule; RMS after Procrustes / √area; base → intrinsic / intrinsic + offset):
+//!   lion-03 k = 50: 0.1172 → 0.0995 / 0.0999; cat-03 k = 50: 0.1383 → 0.1258 / 0.1249;
+//!   horse-0010 k = 50: 0.1249 → 0.1128 / 0.1125. Diagnosis:
+//!   - conventions: every term vanishes at the true pose (asserted by the slow sequences
+//!     test) and J matches finite differences (unit tests);
+//!   - information: at k = 50 the four operators give 4·k(k+1)/2 = 5100 equations for
+//!     3n − 6 ≈ 15000 unknowns (lion). Fitted to ≈ 1e-4 relative residual they still leave
+//!     most of the vertex error — from three quarters of the way to lion-03 (0.0293):
+//!     0.0238 intrinsic, 0.0257 with offsets; for a smooth synthetic bend of the lion base
+//!     (0.0121): 0.0105 / 0.0090 at k = 50 and 0.0068 with offsets at k = 200 (operators
+//!     fitted to 2e-4). The plain offset terms carry the extrinsic signal with `O(tH)` of
+//!     their weight, so the fits would have to be far tighter to pin the bending;
+//!   - offsets: the difference form (which weighs the extrinsic signal fully) is dominated on
+//!     these scans by the triangle-scale variation of the vertex normals and does not fit
+//!     (see [`GlobalOptions::extrinsic_difference`]); `t = 0.2 ·` mean edge inverts base
+//!     faces (shape-diff's rule halves it 4–5 times);
+//!   - optimiser: the former defaults (damping 0.1·‖J‖², 60 CG) and the coarse levels of
+//!     the multi-resolution schedule stalled the fit (see [`GlobalOptions::lm`],
+//!     [`GlobalOptions::levels`]). The ARAP prior (`rigidity`) did not help (lion-03, k = 50,
+//!     ρ = 0.01: 0.0971 intrinsic, 0.1010 with offsets).
+//!   - next steps, not implemented: a smoother normal rule for the offsets, or a reduced
+//!     (e.g. skinning-like) deformation model.
 //! * Tetrahedral meshes are not handled (W is not linear in squared lengths at fixed volumes).
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 

@@ -12,6 +12,8 @@ use opsurf_reconstruct::{
     ConformalKind, FullOperator, GlobalOptions, LmOptions, LsqOptions, OperatorTerm, TermKind, Topology,
     offset_positions, procrustes, reconstruct, recover_areas, recover_lengths, truncated_operators,
 };
+use opsurf_shape_diff::OffsetRule;
+use opsurf_shape_diff::offset::offset_collection;
 use opsurf_spectral::{EigsOptions, laplacian_basis};
 use opsurf_test_support::{SEQUENCES, Sequence, load_sequence, shared_dir};
 
@@ -131,8 +133,12 @@ fn truncated_reconstruction_on_poses_lowers_energy() {
         let (base, target) = (&seq.reference, seq.pose(pose).unwrap());
         let topo = Topology::new(base.n_vertices(), base.faces()).unwrap();
         let kmax = *ks.iter().max().unwrap();
-        let x = topo.squared_lengths(base.positions());
-        let t = 0.2 * x.iter().map(|v| v.sqrt()).sum::<f64>() / x.len() as f64;
+        // The offset distance of shape-diff's rule: 0.2 · mean edge length, halved until no
+        // offset face of the base or the pose inverts (lion-03: 4 halvings). Without the
+        // check, t = 0.2 · mean edge inverts faces of every Sumner base whose vertex normals
+        // disagree strongly, whose offset cotangents then dominate the offset conformal term.
+        let (_, oinfo) = offset_collection(&[base, target], &OffsetRule::default()).unwrap();
+        let t = oinfo.t;
         let (b, _) = laplacian_basis(base, kmax, MassKind::Galerkin, &EigsOptions::default()).unwrap();
         let base_t = base.with_positions(offset_positions(&topo, base.positions(), t).unwrap()).unwrap();
         let (bt, _) = laplacian_basis(&base_t, kmax, MassKind::Galerkin, &EigsOptions::default()).unwrap();
@@ -149,25 +155,42 @@ fn truncated_reconstruction_on_poses_lowers_energy() {
             let mut all = intrinsic.to_vec();
             all.push(OperatorTerm { kind: TermKind::Area, offset: t, basis: Yt, target: Vt.as_ref() });
             all.push(OperatorTerm { kind: TermKind::Conformal, offset: t, basis: Yt, target: Rt.as_ref() });
-            let levels: Vec<usize> = [10, 25, 50, 100].into_iter().filter(|&l| l < k).chain([k]).collect();
+            // One level at k: coarser levels first (k = 10, 25, ...) fit the few coarse equations
+            // by distortions that the finer levels do not undo (lion-03, k = 50: 0.1142 with
+            // levels 10, 25, 50 against 0.1064 with k = 50 alone).
             let opts = GlobalOptions {
-                levels,
+                levels: vec![k],
                 lm: LmOptions {
-                    max_iterations: 10,
-                    max_cg: 20,
+                    max_iterations: 15,
+                    max_cg: 100,
                     cg_tol: 1e-4,
-                    lambda0: 1e-1,
-                    ..LmOptions::default()
+                    ..GlobalOptions::default().lm
                 },
                 ..GlobalOptions::default()
             };
+            // Conventions: at the true pose every term vanishes (operators, bases and offsets
+            // of the targets are those of the residual).
+            let at_truth = reconstruct(
+                &topo,
+                target.positions(),
+                &all,
+                &GlobalOptions { lm: LmOptions { max_iterations: 1, ..opts.lm }, ..opts.clone() },
+                &mut |_, _, _, _, _| {},
+            )
+            .unwrap();
+            assert!(
+                at_truth.levels[0].lm.initial_cost < 1e-24,
+                "{folder}/{pose}: {:?}",
+                at_truth.levels[0].lm
+            );
             let t0 = std::time::Instant::now();
             let ri =
                 reconstruct(&topo, base.positions(), &intrinsic, &opts, &mut |_, _, _, _, _| {}).unwrap();
             let ro = reconstruct(&topo, base.positions(), &all, &opts, &mut |_, _, _, _, _| {}).unwrap();
             let (e0, ei, eo) = (err(base.positions()), err(&ri.positions), err(&ro.positions));
             eprintln!(
-                "{folder}/{pose} k = {k}: initial {e0:.4}, intrinsic {ei:.4}, offset {eo:.4} ({:.0} s)",
+                "{folder}/{pose} k = {k} (t = {t:.3e}, {} halvings): initial {e0:.4}, intrinsic {ei:.4}, offset {eo:.4} ({:.0} s)",
+                oinfo.halvings,
                 t0.elapsed().as_secs_f64()
             );
             for (name, r) in [("intrinsic", &ri), ("offset", &ro)] {
@@ -181,10 +204,11 @@ fn truncated_reconstruction_on_poses_lowers_energy() {
                     assert!(l.lm.final_cost < l.lm.initial_cost, "{folder}/{pose} k = {}: {:?}", l.k, l.lm);
                 }
             }
-            // ... and the result must not be worse than the base.
-            assert!(ei <= e0 * 1.01 && eo <= e0 * 1.01, "{folder}/{pose} k = {k}: {e0} -> {ei}, {eo}");
-            // Not asserted: "offset beats intrinsic" (issue 5 (b)) is not reached on these
-            // poses yet; see the limitations in the crate docs.
+            // ... and the result must be closer to the pose than the base.
+            assert!(ei < e0 && eo < e0, "{folder}/{pose} k = {k}: {e0} -> {ei}, {eo}");
+            // Not asserted: "offset beats intrinsic" (issue 5 (b)): at k = 50 the two agree
+            // within 1 % (lion-03 0.0995 / 0.0999, cat-03 0.1258 / 0.1249); see the
+            // limitations in the crate docs.
         }
     }
 }

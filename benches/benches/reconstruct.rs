@@ -5,8 +5,8 @@
 //!   (5k, 50k; 200k and igea in full mode) — the near-linear scaling in m is the point;
 //! * `recover_areas_truncated_k<k>/5k`: source-truncated, matrix-free LSQR (k = 20, 40);
 //! * `reconstruct_k<k>/<n>`: the global Gauss–Newton reconstruction (4 terms, intrinsic +
-//!   offset, fixed 3 LM iterations per level) on a perturbed icosphere (642 vertices; 2562 in
-//!   full mode) for k = 10, 20 (40 in full mode).
+//!   offset, fixed 3 LM iterations per level) on a perturbed icosphere (642 vertices; 2562 and
+//!   40962 in full mode) for k = 10, 20 (40 in full mode; k = 20 only at 40962).
 //!
 //! `OPSURF_BENCH_QUICK=1`: 5k only for the full-basis solves, no truncated solves, 642
 //! vertices, k ≤ 20. The basis
@@ -125,11 +125,16 @@ fn full_basis(c: &mut Criterion) {
 
 fn global(c: &mut Criterion) {
     let quick = std::env::var_os("OPSURF_BENCH_QUICK").is_some();
-    let levels: &[u32] = if quick { &[3] } else { &[3, 4] };
-    let ks: &[usize] = if quick { &[10, 20] } else { &[10, 20, 40] };
+    let levels: &[u32] = if quick { &[3] } else { &[3, 4, 6] };
     let mut group = c.benchmark_group("reconstruct");
     group.sample_size(10);
     for &level in levels {
+        // 642 and 2562 vertices at k = 10, 20 (40 in full mode); 40962 (full mode) at k = 20 only.
+        let ks: &[usize] = match (quick, level) {
+            (true, _) => &[10, 20],
+            (false, 6) => &[20],
+            (false, _) => &[10, 20, 40],
+        };
         let M = perturbed_icosphere(level, 0.05, 11);
         let n = M.n_vertices();
         let topo = Topology::new(n, M.faces()).expect("icosphere");

@@ -94,7 +94,9 @@
 //!   Measured (single level at k, 15 LM × ≤ 100 CG, default damping, t from shape-diff's
 //!   offset rule; RMS after Procrustes / √area; base → intrinsic / intrinsic + offset):
 //!   lion-03 k = 50: 0.1172 → 0.0995 / 0.0999; cat-03 k = 50: 0.1383 → 0.1258 / 0.1249;
-//!   horse-0010 k = 50: 0.1249 → 0.1128 / 0.1125. Diagnosis:
+//!   horse-0010 k = 50: 0.1249 → 0.1128 / 0.1125; lion-03 k = 100: → 0.0932 / 0.0948;
+//!   cat-03 k = 100: → 0.1184 / 0.1193; lion-03 k = 200: → 0.1004 / 0.1028 (15 iterations
+//!   are not enough at k = 200: relative residuals 0.016–0.068 left). Diagnosis:
 //!   - conventions: every term vanishes at the true pose (asserted by the slow sequences
 //!     test) and J matches finite differences (unit tests);
 //!   - information: at k = 50 the four operators give 4·k(k+1)/2 = 5100 equations for

@@ -167,3 +167,67 @@ fn inconsistent_sizes_are_errors_not_panics() {
     c.descriptor_k = 30;
     assert!(match_shapes(&mesh, &mesh, &c, &mut NoProgress).is_err());
 }
+
+fn scaled(mesh: &TriMesh, s: f64) -> TriMesh {
+    mesh.with_positions(mesh.positions().iter().map(|p| p.map(|x| x * s)).collect()).expect("finite")
+}
+
+#[test]
+fn the_maps_do_not_depend_on_the_units_of_the_meshes() {
+    // Two different generic shapes; the second pair is the first with shape 1 scaled by α and
+    // shape 2 by β. With the default unit-area normalisation every stage sees the same shapes,
+    // so the point maps are equal and C_12 changes only by the factor of the bases (β/α).
+    let (m1, m2) = (mesh(), perturbed_icosphere(3, 0.25, 11));
+    let (alpha, beta) = (0.01, 30.0);
+    let c = PipelineConfig { reverse_map: false, ..config() };
+    let a = match_shapes(&m1, &m2, &c, &mut NoProgress).expect("the pipeline runs");
+    let (s1, s2) = (scaled(&m1, alpha), scaled(&m2, beta));
+    let b = match_shapes(&s1, &s2, &c, &mut NoProgress).expect("the pipeline runs");
+    assert_eq!(a.T_21.T_21(), b.T_21.T_21());
+    assert_eq!(a.T_21_fit.T_21(), b.T_21_fit.T_21());
+    let (Ca, Cb) = (a.C_12.C_12(), b.C_12.C_12());
+    let scale = Ca.norm_max();
+    for j in 0..Ca.ncols() {
+        for i in 0..Ca.nrows() {
+            assert!(
+                (Cb[(i, j)] - Ca[(i, j)] * beta / alpha).abs() <= 1e-9 * scale * beta / alpha,
+                "C_12[{i},{j}]"
+            );
+        }
+    }
+    // The returned bases are those of the given meshes: Λ scales like 1/area, and
+    // Φᵀ A Φ = I with the given mesh's own mass.
+    for (l, m) in a.basis1.Lambda.iter().zip(&b.basis1.Lambda).skip(1) {
+        assert!((m - l / (alpha * alpha)).abs() <= 1e-9 * m.abs(), "{l} vs {m}");
+    }
+    let A = opsurf_fem_operators::mass(&s2, opsurf_fem_operators::MassKind::Lumped);
+    let P = b.basis2.Phi();
+    let mut AP = Mat::<f64>::zeros(P.nrows(), P.ncols());
+    faer::sparse::linalg::matmul::sparse_dense_matmul(
+        AP.as_mut(),
+        faer::Accum::Replace,
+        A.as_ref(),
+        P,
+        1.0,
+        faer::Par::Seq,
+    );
+    let G = P.transpose() * &AP;
+    for j in 0..G.ncols() {
+        for i in 0..G.nrows() {
+            let e = G[(i, j)] - if i == j { 1.0 } else { 0.0 };
+            assert!(e.abs() < 1e-9, "(Φᵀ A Φ − I)[{i},{j}] = {e:e}");
+        }
+    }
+    // Without the normalisation the pipeline does see the units (pyFM's behaviour).
+    let raw = PipelineConfig { normalize_area: false, ..c };
+    let ra = match_shapes(&m1, &m2, &raw, &mut NoProgress).expect("the pipeline runs");
+    let rb = match_shapes(&s1, &s2, &raw, &mut NoProgress).expect("the pipeline runs");
+    let (Ra, Rb) = (ra.C_12_fit.C_12(), rb.C_12_fit.C_12());
+    let mut diff = 0.0_f64;
+    for j in 0..Ra.ncols() {
+        for i in 0..Ra.nrows() {
+            diff = diff.max((Rb[(i, j)] * alpha / beta - Ra[(i, j)]).abs());
+        }
+    }
+    assert!(diff > 1e-6, "the unnormalised fit should depend on the units (difference {diff:e})");
+}

@@ -9,6 +9,15 @@
 //!
 //! # Stages
 //!
+//! 0. **units**: by default ([`PipelineConfig::normalize_area`]) every stage runs on copies of
+//!    the shapes scaled to unit area, `x ↦ x/√area`. Without it the result depends on the units
+//!    of the meshes: the A-normalised descriptors scale like `1/√area`, and so do the
+//!    descriptor-commutativity operators `Φᵀ A diag(f) Φ`, while the descriptor projections
+//!    `Φᵀ A f` do not, so the balance of the terms moves with the scale (TOSCA cat0 → cat1 5k
+//!    scaled by 0.01: 2,744 of 5,000 vertices mapped differently, as pyFM would). With it the maps are the
+//!    same at every scale, and the results are expressed in the bases of the given meshes
+//!    (`Φ = Φ' s`, `Λ = Λ' s²`, `C_12 = C'_12 s1/s2` for `s = 1/√area`). The energies in
+//!    [`PipelineInfo`] are those of the unit-area shapes.
 //! 1. **bases**: the `k_basis` smallest eigenpairs of `W φ = λ A φ` on both shapes
 //!    ([`opsurf_spectral::laplacian_basis`], the two shapes solved concurrently);
 //! 2. **descriptors**: pyFM's WKS (`mesh_WKS`: [`WksSampling::PyFm`] energies, divided by the band
@@ -157,6 +166,10 @@ pub struct PipelineConfig {
     pub p2p_method: P2pMethod,
     /// Also compute the reverse point map `T_12` of the final map (default `false`).
     pub reverse_map: bool,
+    /// Run every stage on copies of the shapes scaled to unit area (default `true`), so that
+    /// the maps do not depend on the units of the meshes (see [`match_shapes`]). `false`
+    /// reproduces pyFM on meshes loaded without `area_normalize`.
+    pub normalize_area: bool,
 }
 
 impl Default for PipelineConfig {
@@ -180,6 +193,7 @@ impl Default for PipelineConfig {
             zoomout_samples: Some(500),
             p2p_method: P2pMethod::Standard,
             reverse_map: false,
+            normalize_area: true,
         }
     }
 }
@@ -276,6 +290,13 @@ pub fn match_shapes(
     check_config(config)?;
     let t_total = Instant::now();
     let mut timings = StageTimings::default();
+    let ((scaled1, s1), (scaled2, s2)) = if config.normalize_area {
+        (unit_area_copy(mesh1), unit_area_copy(mesh2))
+    } else {
+        ((None, 1.0), (None, 1.0))
+    };
+    let mesh1 = scaled1.as_ref().unwrap_or(mesh1);
+    let mesh2 = scaled2.as_ref().unwrap_or(mesh2);
 
     progress.event(Event::Started(Stage::Bases));
     let t = Instant::now();
@@ -366,17 +387,63 @@ pub fn match_shapes(
         initial_nn_energy,
     };
     drop((b1, b2));
+    // Back to the bases of the given meshes: Φ = Φ' s, Λ = Λ' s², C_12 = C'_12 s1 / s2.
+    let c = s1 / s2;
+    let icp_out = match icp_out {
+        Some((C_icp, T_icp)) => Some((rescaled(&C_icp, c)?, T_icp)),
+        None => None,
+    };
     Ok(MatchResult {
-        basis1,
-        basis2,
-        C_12_fit: C_fit,
+        basis1: rescaled_basis(basis1, s1),
+        basis2: rescaled_basis(basis2, s2),
+        C_12_fit: rescaled(&C_fit, c)?,
         T_21_fit: T_fit,
         icp: icp_out,
-        C_12: C,
+        C_12: rescaled(&C, c)?,
         T_21: T,
         T_12,
         info,
     })
+}
+
+/// A copy of `mesh` scaled to unit area and the factor `s = 1/√area`, or `(None, 1)` when the
+/// area is not a positive finite number or the scaled positions would not be finite (the basis
+/// stage then reports the degenerate mesh).
+fn unit_area_copy(mesh: &TriMesh) -> (Option<TriMesh>, f64) {
+    let area: f64 = opsurf_fem_operators::face_areas(mesh).iter().sum();
+    let s = 1.0 / area.sqrt();
+    if !(area.is_finite() && area > 0.0 && s.is_finite()) || s == 1.0 {
+        return (None, 1.0);
+    }
+    let positions = mesh.positions().iter().map(|p| [p[0] * s, p[1] * s, p[2] * s]).collect();
+    match mesh.with_positions(positions) {
+        Ok(scaled) => (Some(scaled), s),
+        Err(_) => (None, 1.0),
+    }
+}
+
+/// The basis of the mesh scaled by `s`, expressed for the unscaled mesh: a mesh scaled by s
+/// has the same W, mass s² A, eigenvalues λ / s² and A-orthonormal eigenvectors φ / s.
+fn rescaled_basis(mut basis: Basis, s: f64) -> Basis {
+    if s != 1.0 {
+        for l in &mut basis.Lambda {
+            *l *= s * s;
+        }
+        for j in 0..basis.Phi.ncols() {
+            for x in basis.Phi.col_mut(j).iter_mut() {
+                *x *= s;
+            }
+        }
+    }
+    basis
+}
+
+/// `c · C_12` (the map between the scaled shapes in the bases of the unscaled ones).
+fn rescaled(C: &FunctionalMap, c: f64) -> Result<FunctionalMap> {
+    if c == 1.0 {
+        return Ok(C.clone());
+    }
+    FunctionalMap::new(Mat::from_fn(C.k2(), C.k1(), |i, j| c * C.C_12()[(i, j)]))
 }
 
 /// The reverse point map `T_12` (every vertex x of shape 1 → a vertex of shape 2) of `C_12`

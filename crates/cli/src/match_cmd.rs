@@ -4,6 +4,8 @@
 //! commutativity, descriptor commutativity and the orientation-preserving term (without it,
 //! left/right-symmetric shapes are often matched to their mirror image), optional ICP, and
 //! fast ZoomOut to `--k` (100) on 500 farthest-point samples (`--zoomout-samples 0`: dense).
+//! Every stage runs on unit-area copies of the shapes, so the result does not depend on the
+//! units of the files; `fmap.txt` is expressed in the bases of the meshes as given.
 //!
 //! With `--model model.json` (written by `opsurf learn`) the map is instead the learned
 //! weighted map of [`opsurf_learning::match_with_model`], read in the model's stable subspace
@@ -405,6 +407,7 @@ fn pipeline_outcome(
         "k_basis": result.basis1.k(),
         "k_fit": args.k_fit,
         "k_final": result.C_12.k1(),
+        "unit_area_normalization": config.normalize_area,
         "descriptors": "WKS (pyFM mesh_WKS sampling, band-sum scaled, A-normalised)",
         "n_descriptors": info.n_descriptors,
         "descriptor_weight": config.fit.descriptor_weight,

@@ -29,8 +29,9 @@ use crate::{Result, ShapeBasis};
 /// column of `F` (n × p), in parallel over descriptors.
 ///
 /// # Errors
-/// [`Error::BasisTooSmall`] / [`Error::Empty`] for k, [`Error::ShapeMismatch`] when `F` does
-/// not have n rows, [`Error::NonFinite`] in `F`.
+/// [`Error::BasisTooSmall`](crate::Error::BasisTooSmall) / [`Error::Empty`](crate::Error::Empty)
+/// for k, [`Error::ShapeMismatch`](crate::Error::ShapeMismatch) when `F` does not have n rows,
+/// [`Error::NonFinite`](crate::Error::NonFinite) in `F`.
 pub fn multiplication_operators(
     basis: &ShapeBasis<'_>,
     k: usize,
@@ -64,8 +65,8 @@ pub fn multiplication_operators(
 /// descriptor), followed by one product `Φᵀ (W_V Φ)`.
 ///
 /// # Errors
-/// As [`multiplication_operators`]; [`Error::ShapeMismatch`] when `mesh` does not have the
-/// basis's vertices.
+/// As [`multiplication_operators`]; [`Error::ShapeMismatch`](crate::Error::ShapeMismatch) when
+/// `mesh` does not have the basis's vertices.
 pub fn orientation_operators(
     mesh: &TriMesh,
     basis: &ShapeBasis<'_>,

@@ -14,7 +14,7 @@
 //! `d_R(T_21(y_r), x_r) / √area(R)` (every row; heat-method distances on the reference through
 //! `opsurf_fmap::eval`, each source solved once for all maps).
 //!
-//! **Confidence against error.** The spec's confidence (§4.4 [D]) of a reference point x is
+//! **Confidence against error.** The spec's confidence (§4.4 \[D\]) of a reference point x is
 //! `‖Φ_R(x) Y‖² / ‖Φ_R(x)‖²`; it is compared, per row, with the error of the row whose true
 //! image is x (x = x_r, the same alignment as the error), by Spearman's rank correlation
 //! (a reliable confidence gives a negative value). Other per-point scores are compared the same

@@ -3,7 +3,7 @@
 //! edge forms), the rates `Ȧ`, `Ẇ`, the first-order offset term, and their volumetric
 //! (tetrahedral) versions.
 //!
-//! # The math (spec §4.1–4.3, our reconstruction [D])
+//! # The math (spec §4.1–4.3, our reconstruction \[D\])
 //!
 //! On a simplex T (triangle or tetrahedron) of the undeformed shape M with measure `μ_T`
 //! (area or volume) and hat-function gradients `∇φ_c` (stacked as `G_T`):

@@ -8,8 +8,8 @@
 //!   (and (60, 30) in full mode), `O(q k² m)`;
 //! * `deform/recover_reduced_q<q>/5k`: the reduced recovery of α from `Φ_kᵀ Δ_U Φ_k` (the 3q ×
 //!   3q Gram system, k = 2q);
-//! * `deform/recover_full/<n>`: full-basis recovery (sparse Cholesky of `LᵀL + εI`, iterated
-//!   Tikhonov) on perturbed icospheres n = 642, 2562 (10242 in full mode);
+//! * `deform/recover_full/<n>`: full-basis recovery (CG on `LᵀL` preconditioned by the sparse
+//!   Cholesky of `LᵀL + εI`) on perturbed icospheres n = 642, 2562 (10242 in full mode);
 //! * `deform/recover_truncated_k<k>/5k`: 50 CG iterations of the matrix-free truncated recovery
 //!   (k = 30, 60).
 //!
@@ -129,12 +129,13 @@ fn full_recovery(c: &mut Criterion) {
         let U = field(&mesh);
         let L = s.linear_map();
         let delta = s.values(&s.infinitesimal(&U).expect("Δ_U")).expect("values");
-        let (_, info) = recover_full(L.as_ref(), &delta, None, &FullOptions::default()).expect("recovery");
+        let (_, info) =
+            recover_full(L.as_ref(), s.positions(), &delta, None, &FullOptions::default()).expect("recovery");
         assert!(info.relative_residual < 1e-8, "checksum: residual {}", info.relative_residual);
         group.bench_with_input(BenchmarkId::new("recover_full", mesh.n_vertices()), &(), |b, ()| {
             b.iter(|| {
-                let (u, _) =
-                    recover_full(L.as_ref(), &delta, None, &FullOptions::default()).expect("recovery");
+                let (u, _) = recover_full(L.as_ref(), s.positions(), &delta, None, &FullOptions::default())
+                    .expect("recovery");
                 black_box(u[0][0])
             });
         });

@@ -39,8 +39,14 @@ fn full_basis_recovery_is_exact_modulo_rigid_motion() {
     let s = Deformable::from_mesh(&mesh).unwrap();
     let U = rand_points(s.n_vertices(), 7);
     let D = s.infinitesimal(&U).unwrap();
-    let (R, info) =
-        recover_full(s.linear_map().as_ref(), &s.values(&D).unwrap(), None, &FullOptions::default()).unwrap();
+    let (R, info) = recover_full(
+        s.linear_map().as_ref(),
+        s.positions(),
+        &s.values(&D).unwrap(),
+        None,
+        &FullOptions::default(),
+    )
+    .unwrap();
     let e = rel_mod_rigid(s.positions(), &R, &U, RigidPart::Full);
     assert!(e <= 1e-8, "full-basis recovery error {e} ({info:?})");
     assert!(info.relative_residual <= 1e-10);
@@ -48,6 +54,33 @@ fn full_basis_recovery_is_exact_modulo_rigid_motion() {
     let raw = R.iter().zip(&U).map(|(a, b)| (a[0] - b[0]).abs()).fold(0.0, f64::max);
     let (_, motion) = remove_rigid(s.positions(), &U, None, RigidPart::Full).unwrap();
     assert!(raw > 1e-6 || motion.omega.iter().all(|w| w.abs() < 1e-6));
+}
+
+/// The full-basis recovery on a 10,242-vertex icosphere, where the normal equations have
+/// eigenvalues far below the preconditioner's shift: the former iterated-Tikhonov sweeps
+/// stalled there at a relative residual of 1.3e-5 after their 60 sweeps (now 34 CG steps,
+/// 2.6e-12, error 4.4e-9).
+#[test]
+fn full_basis_recovery_converges_on_a_fine_mesh() {
+    let mesh = perturbed_icosphere(5, 0.1, 3);
+    let s = Deformable::from_mesh(&mesh).unwrap();
+    let U: Vec<[f64; 3]> = mesh
+        .positions()
+        .iter()
+        .map(|&[x, y, z]| [0.1 * y * z, 0.2 * x * x - 0.1 * z, 0.05 * x * y + 0.1 * z * z])
+        .collect();
+    let D = s.infinitesimal(&U).unwrap();
+    let (R, info) = recover_full(
+        s.linear_map().as_ref(),
+        s.positions(),
+        &s.values(&D).unwrap(),
+        None,
+        &FullOptions::default(),
+    )
+    .unwrap();
+    assert!(info.relative_residual <= 1e-10, "{info:?}");
+    let e = rel_mod_rigid(s.positions(), &R, &U, RigidPart::Full);
+    assert!(e <= 1e-7, "full-basis recovery error {e} ({info:?})");
 }
 
 #[test]

@@ -12,9 +12,9 @@
 //!   with a minimum-norm pseudo-inverse on its numerical null space (the translations, since
 //!   `ψ_1` is constant).
 //! * **Full basis** ([`recover_full`]): `min_u ‖L u − δ‖² + μ_2 uᵀ(W ⊗ I₃)u`, solved by
-//!   iterated Tikhonov on a sparse Cholesky factor of `LᵀL + μ_2 W ⊗ I₃ + εI`: starting from 0
-//!   the iterates converge to the minimum-norm solution, orthogonal to the kernel (rigid
-//!   motions), without ever forming a dense matrix.
+//!   conjugate gradients preconditioned by a sparse Cholesky factor of `LᵀL + μ_2 W ⊗ I₃ + εI`:
+//!   starting from 0 the iterates converge to the minimum-norm solution, orthogonal to the
+//!   kernel (rigid motions), without ever forming a dense matrix.
 //! * **Rigid motions** ([`remove_rigid`]): the weighted least-squares fit `ω × x + b` is
 //!   subtracted.
 
@@ -191,11 +191,11 @@ pub struct FullOptions {
     /// Smoothness weight μ_2 on `uᵀ (W ⊗ I₃) u` relative to `mean diag(LᵀL) / mean diag(W)`
     /// (default 0; use > 0 on open surfaces).
     pub mu_smooth: f64,
-    /// Relative diagonal shift ε of the iterated Tikhonov factor (default 1e-8).
+    /// Relative diagonal shift ε of the preconditioning factor (default 1e-8).
     pub shift: f64,
-    /// Maximum number of refinement sweeps (default 60).
+    /// Maximum number of conjugate-gradient steps (default 60).
     pub max_iterations: usize,
-    /// Stop when the relative change of u falls below this (default 1e-14).
+    /// Stop after three consecutive steps that change u by less than this, relative (default 1e-14).
     pub tol: f64,
 }
 
@@ -209,21 +209,24 @@ impl Default for FullOptions {
 #[derive(Clone, Debug, PartialEq)]
 #[non_exhaustive]
 pub struct FullInfo {
-    /// Refinement sweeps performed.
+    /// Conjugate-gradient steps performed.
     pub iterations: usize,
     /// `‖L u − δ‖ / ‖δ‖` at the end.
     pub relative_residual: f64,
 }
 
 /// Recovers `u = vec(U)` (3n) from the stored values δ of a target operator Δ* with the linear
-/// map L (`rows × 3n`, from `Deformable::linear_map`), minimum-norm (so modulo rigid motions
-/// on closed generic surfaces), optionally with the smoothness term `μ_2 uᵀ(W⊗I₃)u`.
+/// map L (`rows × 3n`, from `Deformable::linear_map`) built at `positions` (n), minimum-norm
+/// (so modulo rigid motions on closed generic surfaces: the result is orthogonal to the rigid
+/// motions of `positions`, or to the translations when the smoothness term is on), optionally
+/// with the smoothness term `μ_2 uᵀ(W⊗I₃)u`.
 ///
 /// # Errors
 /// [`Error::DimensionMismatch`], [`Error::NonFinite`], [`Error::InvalidParameter`],
 /// [`Error::Factorization`] if the shifted normal matrix cannot be factorised.
 pub fn recover_full(
     L: SparseColMatRef<'_, usize, f64>,
+    positions: &[[f64; 3]],
     delta: &[f64],
     W: Option<SparseColMatRef<'_, usize, f64>>,
     options: &FullOptions,
@@ -236,6 +239,13 @@ pub fn recover_full(
         });
     }
     crate::error::check_finite("operator values", delta)?;
+    if 3 * positions.len() != L.ncols() {
+        return Err(Error::DimensionMismatch {
+            what: "positions (the linear map has 3n columns)",
+            expected: L.ncols() / 3,
+            got: positions.len(),
+        });
+    }
     check_option("mu_smooth", options.mu_smooth)?;
     if !(options.shift.is_finite() && options.shift > 0.0) {
         return Err(Error::InvalidParameter {
@@ -295,29 +305,109 @@ pub fn recover_full(
         .map_err(|e| Error::Factorization { system: "deformation", reason: format!("{e:?}") })?;
     let d = faer::ColRef::from_slice(delta);
     let rhs = Lt.as_ref() * d;
-    // Iterated Tikhonov: u ← u + N⁻¹ (Lᵀδ − (N − εI) u), starting from 0.
-    let mut u = faer::Col::<f64>::zeros(p);
-    let mut iterations = 0;
+    // Conjugate gradients on (N − εI) u = Lᵀδ preconditioned by the factor of N, from 0. The
+    // preconditioner commutes with N − εI (same eigenvectors), so the iterates stay in its
+    // range and converge to the minimum-norm solution; unlike the plain iterated Tikhonov
+    // sweep u ← u + N⁻¹(Lᵀδ − (N − εI)u), whose error factor ε/(μ + ε) stalls on the
+    // eigenvalues μ ≪ ε of the normal equations (10,242-vertex icosphere: 1.3e-5 relative
+    // residual after 60 sweeps), CG resolves those few directions in a few steps.
     let eps = options.shift * scale;
-    for it in 0..options.max_iterations {
-        iterations = it + 1;
-        let Nu = N.as_ref() * &u;
-        let mut r = Mat::from_fn(p, 1, |i, _| rhs[i] - Nu[i] + eps * u[i]);
-        llt.solve_in_place(r.as_mut());
-        let step: f64 = (0..p).map(|i| r[(i, 0)] * r[(i, 0)]).sum::<f64>().sqrt();
+    let apply = |x: &faer::Col<f64>| -> faer::Col<f64> {
+        let mut y = N.as_ref() * x;
         for i in 0..p {
-            u[i] += r[(i, 0)];
+            y[i] -= eps * x[i];
         }
-        let norm: f64 = (0..p).map(|i| u[i] * u[i]).sum::<f64>().sqrt();
-        if step <= options.tol * norm.max(f64::MIN_POSITIVE) {
+        y
+    };
+    // The kernel of the normal equations — the rigid motions ω × x + b (L vanishes on them),
+    // or the translations only when the smoothness term is on — is deflated from every
+    // preconditioned residual: the factor multiplies kernel components of the rounding by
+    // 1/ε, and CG, seeing no curvature there, would take huge steps along them once the
+    // residual reaches round-off.
+    let kernel = rigid_kernel(positions, !(W.is_some() && options.mu_smooth > 0.0));
+    let deflate = |v: &mut faer::Col<f64>| {
+        for q in &kernel {
+            let c: f64 = (0..p).map(|i| q[i] * v[i]).sum();
+            for i in 0..p {
+                v[i] -= c * q[i];
+            }
+        }
+    };
+    let precondition = |r: &faer::Col<f64>| -> faer::Col<f64> {
+        let mut z = Mat::from_fn(p, 1, |i, _| r[i]);
+        llt.solve_in_place(z.as_mut());
+        let mut z = faer::Col::from_fn(p, |i| z[(i, 0)]);
+        deflate(&mut z);
+        z
+    };
+    let mut u = faer::Col::<f64>::zeros(p);
+    let mut r = rhs.clone();
+    deflate(&mut r);
+    let mut z = precondition(&r);
+    let mut dir = z.clone();
+    let mut rz = r.transpose() * &z;
+    let mut iterations = 0;
+    let mut small_steps = 0;
+    while iterations < options.max_iterations && rz > 0.0 {
+        iterations += 1;
+        let Nd = apply(&dir);
+        let dNd = dir.transpose() * &Nd;
+        if !(dNd > 0.0) {
             break;
         }
+        let alpha = rz / dNd;
+        u += faer::Scale(alpha) * &dir;
+        r -= faer::Scale(alpha) * &Nd;
+        // Stop after three consecutive steps below `tol` relative to u (CG steps are not
+        // monotone, one small step alone is no proof of convergence).
+        let step = alpha.abs() * dir.norm_l2();
+        small_steps =
+            if step <= options.tol * u.norm_l2().max(f64::MIN_POSITIVE) { small_steps + 1 } else { 0 };
+        if small_steps >= 3 {
+            break;
+        }
+        z = precondition(&r);
+        let rz_new = r.transpose() * &z;
+        dir = &z + faer::Scale(rz_new / rz) * &dir;
+        rz = rz_new;
     }
     let Lu = L * &u;
     let dn: f64 = delta.iter().map(|v| v * v).sum::<f64>().sqrt();
     let res: f64 = (0..delta.len()).map(|i| (Lu[i] - delta[i]).powi(2)).sum::<f64>().sqrt();
     let U = (0..p / 3).map(|v| [u[3 * v], u[3 * v + 1], u[3 * v + 2]]).collect();
     Ok((U, FullInfo { iterations, relative_residual: if dn > 0.0 { res / dn } else { res } }))
+}
+
+/// An orthonormal basis (vec layout, 3n) of the infinitesimal rigid motions of `X`: the three
+/// translations, and with `rotations` the three rotations `e_a × x` (Gram–Schmidt, twice).
+fn rigid_kernel(X: &[[f64; 3]], rotations: bool) -> Vec<Vec<f64>> {
+    let p = 3 * X.len();
+    let mut fields: Vec<Vec<f64>> =
+        (0..3).map(|d| (0..p).map(|i| if i % 3 == d { 1.0 } else { 0.0 }).collect()).collect();
+    if rotations {
+        for a in 0..3 {
+            let mut e = [0.0; 3];
+            e[a] = 1.0;
+            let w = RigidMotion { omega: e, b: [0.0; 3] };
+            fields.push(X.iter().flat_map(|&x| w.at(x)).collect());
+        }
+    }
+    let mut basis: Vec<Vec<f64>> = Vec::new();
+    for mut f in fields {
+        for _ in 0..2 {
+            for q in &basis {
+                let c: f64 = f.iter().zip(q).map(|(a, b)| a * b).sum();
+                f.iter_mut().zip(q).for_each(|(a, b)| *a -= c * b);
+            }
+        }
+        let n = f.iter().map(|a| a * a).sum::<f64>().sqrt();
+        // A degenerate geometry (all points on a line) has fewer independent rotations.
+        if n > 1e-12 * (p as f64).sqrt() {
+            f.iter_mut().for_each(|a| *a /= n);
+            basis.push(f);
+        }
+    }
+    basis
 }
 
 /// A rigid (infinitesimal) motion `x ↦ ω × x + b`.

@@ -76,7 +76,7 @@
 //!
 //! **Deformations** ([`deform`], thesis ch. 8, spec §4.5–4.6): recovery of a displacement field
 //! U from its infinitesimal shape difference, in a per-coordinate basis (`U = Ψα`, a 3q × 3q
-//! Gram system) or in the full basis (iterated Tikhonov on `LᵀL`, minimum-norm, so modulo rigid
+//! Gram system) or in the full basis (CG on `LᵀL` preconditioned by its shifted factor, minimum-norm, so modulo rigid
 //! motions), rigid-motion removal, transport of operators by a functional map (`C D_M C⁺`),
 //! stepped deformation transfer of a pose (`deform::transfer_pose`, operators built with
 //! `opsurf_shape_diff::Deformable`), and functional-map inference with deformation

@@ -94,6 +94,7 @@ fn run(mesh1: &TriMesh, mesh2: &TriMesh) -> MatchResult {
             Stage::Descriptors,
             Stage::Fit,
             Stage::InitialPointMap,
+            Stage::Icp,
             Stage::ZoomOut,
             Stage::ReversePointMap
         ]

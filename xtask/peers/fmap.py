@@ -7,14 +7,15 @@ Settings matched to opsurf's `match_shapes` defaults (crates/fmap/src/pipeline.r
   (opsurf's map.txt = T_21 with the same roles);
 * preprocess: k_process = 100 eigenpairs (lumped mass, sigma = -0.01), WKS with n_descr = 100
   energies from k_descr = 100 eigenpairs, subsample_step = 5 (20 descriptors), A-normalised columns;
-* fit: K = (50, 50), w_descr = 0.1, w_lap = 1e-3, w_dcomm = 1, the squared-difference
+* fit: K = (30, 30), w_descr = 0.1, w_lap = 1e-3, w_dcomm = 1, the squared-difference
   Laplacian mask (use_resolvent_laplacian = False) with the legacy weighting
   (normalize_weights = False: the mask divided by its sum), which is opsurf's energy up to a
   common factor; pyFM minimises it with L-BFGS-B, opsurf exactly. Two variants: `off`
   (w_orient = 0) and `on` (w_orient = 1, relative, orientation-preserving: opsurf's
   `opsurf match` default);
-* init p2p: FM_to_p2p (standard, kd-tree); ICP: icp_refine(nit = 10); ZoomOut:
-  zoomout_refine(FM_init, nit = 10, step = 5): 50 -> 100, then the p2p map at 100.
+* init p2p: FM_to_p2p (standard, kd-tree); ICP: icp_refine(nit = 10); ZoomOut from the ICP map:
+  zoomout_refine(FM_icp, nit = 14, step = 5): 30 -> 100 (dense, where opsurf samples 500
+  points), then the p2p map at 100.
 
 Pairs (from --shared): TOSCA remeshed cat and centaur pairs of test_pairs.txt (the first
 --pairs-per-family of each, default 2), TOSCA hires cat0 -> cat1 and michael11 -> michael12
@@ -46,12 +47,12 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from assembly import log  # noqa: E402
 
 K_PROCESS = 100
-K_FIT = 50
+K_FIT = 30
 # Every 5th WKS column (pyFM's subsample_step): 20 descriptors in every term. With all 100 the
 # commutativity and orientation operators make pyFM's L-BFGS fit take minutes at 5k vertices.
 DESCR_STEP = 5
 N_DESCR = 100
-ZO_NIT, ZO_STEP = 10, 5
+ZO_NIT, ZO_STEP = 14, 5
 
 
 def families(shared, per_family, hires, gorilla_pairs=8):
@@ -114,11 +115,11 @@ def run_pair(TriMesh, FunctionalMapping, path_s, path_t, variants):
         p2p_icp = model.get_p2p(FM_icp)
         t["icp"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        FM_zo = model.zoomout_refine(FM_init, nit=ZO_NIT, step=ZO_STEP)
+        FM_zo = model.zoomout_refine(FM_icp, nit=ZO_NIT, step=ZO_STEP)
         p2p_zo = model.get_p2p(FM_zo)
         t["zoomout"] = time.perf_counter() - t0
-        # The pipeline opsurf runs by default: preprocess, fit, init p2p, ZoomOut (no ICP).
-        t["pipeline"] = t["preprocess"] + t["fit"] + t["initial_point_map"] + t["zoomout"]
+        # The pipeline opsurf runs by default: preprocess, fit, init p2p, ICP, ZoomOut.
+        t["pipeline"] = t["preprocess"] + t["fit"] + t["initial_point_map"] + t["icp"] + t["zoomout"]
         out[var] = (t, {"init": p2p_init, "icp": p2p_icp, "zoomout": p2p_zo})
     return out
 
@@ -164,7 +165,7 @@ def main():
         t = timed[(ps, pt)]["on"][0]
         log(f"peers: pyFM pipeline {label}: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
         for stage in ("pipeline", "preprocess", "fit", "initial_point_map", "zoomout"):
-            out.append(dict(peer="pyFM", variant=f"{stage} (K=50, WKS 100, dcomm 1, orient 1, ZoomOut 50->100 step 5)",
+            out.append(dict(peer="pyFM", variant=f"{stage} (K={K_FIT}, WKS 100, dcomm 1, orient 1, ICP 10, ZoomOut {K_FIT}->100 step 5)",
                             compare=f"fmap_{stage}", size=label, median_ns=t[stage] * 1e9, runs=1))
 
     if args.shared and not args.no_real:

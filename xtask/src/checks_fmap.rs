@@ -28,7 +28,7 @@
 //!
 //! * TOSCA remeshed `cat0` matched to itself: the identity point map and `C_12 = I`;
 //! * per family, opsurf's default pipeline (WKS, descriptor + Laplacian + commutativity +
-//!   orientation fit, fast ZoomOut 50 → 100): mean ZoomOut error below a threshold, ZoomOut no
+//!   orientation fit at 30 × 30, fast ICP, fast ZoomOut 30 → 100): mean ZoomOut error below a threshold, ZoomOut no
 //!   worse than its initialisation, flip rate of the final map below a threshold on the
 //!   symmetric families; and, when recorded, the family's mean ZoomOut error at most that of
 //!   pyFM's better variant on the family (orientation term on or off, the other settings the
@@ -261,7 +261,11 @@ fn run_opsurf(pair: &Loaded, without_orientation: bool) -> Result<OpsurfPair> {
     let (A1, A2) = (mass(&pair.target, MassKind::Lumped), mass(&pair.source, MassKind::Lumped));
     let b1 = ShapeBasis::from_basis(&r.basis1, A1.as_ref())?;
     let b2 = ShapeBasis::from_basis(&r.basis2, A2.as_ref())?;
-    let (_, T_icp, _) = icp(&r.C_12_fit, &b1, &b2, &IcpConfig::default())?;
+    // The pipeline's own ICP stage when it ran, else ICP from the fit.
+    let T_icp = match &r.icp {
+        Some((_, T)) => T.clone(),
+        None => icp(&r.C_12_fit, &b1, &b2, &IcpConfig::default())?.1,
+    };
     let flip_without_orientation = if without_orientation {
         let descr = |b: &opsurf_spectral::Basis| {
             opsurf_spectral::descriptors::wks_auto(

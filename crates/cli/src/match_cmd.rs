@@ -1,9 +1,10 @@
 //! `opsurf match SOURCE TARGET --out DIR`: a dense correspondence between two meshes with the
 //! functional-map pipeline of [`opsurf_fmap::match_shapes`]: Laplace–Beltrami bases (k = 100),
-//! WKS (100 energies), the fit at `--k-fit` (50) with descriptor preservation, Laplacian
+//! WKS (100 energies), the fit at `--k-fit` (30) with descriptor preservation, Laplacian
 //! commutativity, descriptor commutativity and the orientation-preserving term (without it,
-//! left/right-symmetric shapes are often matched to their mirror image), optional ICP, and
-//! fast ZoomOut to `--k` (100) on 500 farthest-point samples (`--zoomout-samples 0`: dense).
+//! left/right-symmetric shapes are often matched to their mirror image), 10 dense ICP iterations
+//! (`--no-icp` skips them, `--icp-samples N` runs them on N farthest-point samples), and fast
+//! ZoomOut to `--k` (100) on 500 samples (`--zoomout-samples 0`: dense).
 //! Every stage runs on unit-area copies of the shapes, so the result does not depend on the
 //! units of the files; `fmap.txt` is expressed in the bases of the meshes as given.
 //!
@@ -77,7 +78,7 @@ pub(crate) struct MatchArgs {
     #[arg(short, long, default_value_t = 100)]
     k: usize,
     /// Size of the estimated map (k-fit × k-fit).
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 30)]
     k_fit: usize,
     /// ZoomOut growth per iteration.
     #[arg(long, default_value_t = 5)]
@@ -93,9 +94,13 @@ pub(crate) struct MatchArgs {
     /// conversion at the end (0: dense ZoomOut on every vertex).
     #[arg(long, value_name = "N", default_value_t = 500)]
     zoomout_samples: usize,
-    /// Run 10 ICP iterations after the fit (before ZoomOut).
+    /// Skip the 10 ICP iterations between the fit and ZoomOut.
     #[arg(long)]
-    icp: bool,
+    no_icp: bool,
+    /// Fast ICP on N Euclidean farthest-point samples per shape (0, the default: dense ICP on
+    /// every vertex, which is more robust: see `PipelineConfig::icp_samples`).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    icp_samples: usize,
     /// Number of WKS descriptors.
     #[arg(long, default_value_t = 100)]
     n_descriptors: usize,
@@ -335,7 +340,7 @@ fn pipeline_config(args: &MatchArgs) -> PipelineConfig {
             operator_stride: args.operator_stride,
             ..defaults.fit
         },
-        icp: args.icp.then(IcpConfig::default),
+        icp: (!args.no_icp).then(IcpConfig::default),
         zoomout: (!args.no_zoomout).then_some(ZoomOutConfig {
             k_max: args.k,
             step: args.zoomout_step,
@@ -343,6 +348,7 @@ fn pipeline_config(args: &MatchArgs) -> PipelineConfig {
         }),
         zoomout_k0: args.zoomout_k0,
         zoomout_samples: (args.zoomout_samples > 0).then_some(args.zoomout_samples),
+        icp_samples: (args.icp_samples > 0).then_some(args.icp_samples),
         reverse_map: true,
         ..defaults
     }
@@ -427,6 +433,7 @@ fn pipeline_outcome(
         "zoomout_k0": config.zoomout_k0.unwrap_or(args.k_fit),
         "zoomout_step": args.zoomout_step,
         "zoomout_samples": config.zoomout_samples,
+        "icp_samples": config.icp_samples,
         "fmap_written": if fmap_from_final_map {
             "A-weighted projection of the final point map (fast ZoomOut's sample fit is approximate)"
         } else {

@@ -57,6 +57,9 @@ fn permuted_rigid_copy_gives_the_exact_permutation_and_a_signed_identity_fmap() 
     let pair = dir.join("pair");
     make_pair(&pair, "3", "0", "5");
     let res = dir.join("res");
+    // Dense ZoomOut: the fit and ICP are exact here, and fast ZoomOut's sampled least squares
+    // (500 samples) from the 30 × 30 fit leaves 5 of the 642 vertices at a neighbour (mean
+    // error 0.00025; it was exact from a 50 × 50 fit).
     let out = opsurf(&[
         "match",
         s(&pair.join("source.off")),
@@ -65,6 +68,8 @@ fn permuted_rigid_copy_gives_the_exact_permutation_and_a_signed_identity_fmap() 
         s(&res),
         "--gt",
         s(&pair.join("gt.txt")),
+        "--zoomout-samples",
+        "0",
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let gt = read_indices(&pair.join("gt.txt"));
@@ -88,11 +93,12 @@ fn permuted_rigid_copy_gives_the_exact_permutation_and_a_signed_identity_fmap() 
         .iter()
         .map(|s| s["stage"].as_str().expect("name"))
         .collect();
-    assert_eq!(stages, ["init", "zoomout"]);
+    assert_eq!(stages, ["init", "icp", "zoomout"]);
     assert_eq!(r["settings"]["orientation_weight"].as_f64(), Some(1.0));
-    assert_eq!(r["settings"]["zoomout_samples"].as_u64(), Some(500));
+    assert_eq!(r["settings"]["k_fit"].as_u64(), Some(30));
+    assert!(r["settings"]["zoomout_samples"].is_null() && r["settings"]["icp_samples"].is_null());
     assert_eq!(r["settings"]["unit_area_normalization"].as_bool(), Some(true));
-    for stage in ["bases", "descriptors", "fit", "zoomout", "pipeline_total"] {
+    for stage in ["bases", "descriptors", "fit", "icp", "zoomout", "pipeline_total"] {
         assert!(r["timings_seconds"][stage].as_f64().is_some_and(|t| t >= 0.0), "timing {stage}");
     }
     for file in [
@@ -149,7 +155,6 @@ fn twisted_copy_is_matched_and_eval_agrees_with_the_report() {
         s(&res),
         "--gt",
         s(&pair.join("gt.txt")),
-        "--icp",
         "--json",
     ]);
     assert!(out.status.success(), "{}", stderr(&out));

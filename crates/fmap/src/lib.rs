@@ -143,7 +143,7 @@ pub use pipeline::{
 pub use precise::{PreciseConfig, PreciseInfo, PrecisePointMap, fmap_to_p2p_precise, p2p_to_fmap_precise};
 pub use refine::{
     IcpConfig, IcpInfo, IcpIteration, RectangularZoomOut, ZoomOutConfig, ZoomOutInfo, ZoomOutIteration, icp,
-    zoomout, zoomout_rectangular, zoomout_sampled,
+    icp_sampled, zoomout, zoomout_rectangular, zoomout_sampled,
 };
 pub use sampling::{FpsMetric, farthest_point_sampling};
 pub use types::{FunctionalMap, PointMap, ShapeBasis};

@@ -25,8 +25,13 @@
 //!    then A-normalised;
 //! 3. **fit**: descriptor preservation + Laplacian commutativity (+ descriptor commutativity and
 //!    the orientation term when their weights are set) at `k_fit × k_fit`, solved exactly
-//!    ([`crate::fit_with_meshes`]: per-row closed form, or one SPD system / CG);
-//! 4. **icp** (optional, off by default): orthogonal ICP at the size of the fit ([`crate::icp`]);
+//!    ([`crate::fit_with_meshes`]: per-row closed form, or one SPD system / CG). The default
+//!    `k_fit = 30` and the ICP stage come from the extended verify (TOSCA, gorilla/human pairs):
+//!    at 50 × 50 the fit mixes direct and mirrored components on the hires michael pair
+//!    (ZoomOut error 0.308, flip rate 0.36), at 30 × 30 followed by ICP it does not (0.0135,
+//!    0.017), and every TOSCA family gains or stays (see `ARCHITECTURE.md`);
+//! 4. **icp** (on by default): orthogonal ICP at the size of the fit ([`crate::icp`], or
+//!    [`crate::icp_sampled`] on farthest-point samples);
 //! 5. **zoomout** (on by default): from the leading `k0 × k0` block of the fitted (or ICP) map
 //!    up to `k_max × k_max` ([`crate::zoomout`], or [`crate::zoomout_sampled`] on
 //!    farthest-point samples);
@@ -50,7 +55,8 @@ use crate::FpsMetric;
 use crate::nn::nearest_neighbors;
 use crate::{
     Error, FitConfig, FitInfo, FunctionalMap, IcpConfig, IcpInfo, P2pMethod, PointMap, Result, ShapeBasis,
-    ZoomOutConfig, ZoomOutInfo, farthest_point_sampling, fit_with_meshes, icp, zoomout, zoomout_sampled,
+    ZoomOutConfig, ZoomOutInfo, farthest_point_sampling, fit_with_meshes, icp, icp_sampled, zoomout,
+    zoomout_sampled,
 };
 
 /// The stages of [`match_shapes`], in order.
@@ -124,10 +130,10 @@ impl<F: FnMut(Event)> Progress for F {
 }
 
 /// Settings of [`match_shapes`]. The defaults are those of `opsurf match`: pyFM 1.3.1's
-/// `preprocess(n_descr = 100, descr_type = "WKS")` and `fit(w_descr = 0.1, w_lap = 1e-3,
+/// `preprocess(n_descr = 100, descr_type = "WKS")` and `fit(K = 30, w_descr = 0.1, w_lap = 1e-3,
 /// w_dcomm = 1, w_orient = 1)` with the squared-difference Laplacian mask (operator terms on
-/// every 5th descriptor), then fast ZoomOut 50 → 100 in steps of 5 on 500 farthest-point
-/// samples. Descriptors + Laplacian alone (`FitConfig::default()`) give the mirrored map on
+/// every 5th descriptor), then 10 ICP iterations and fast ZoomOut 30 → 100 in steps of 5 on
+/// 500 farthest-point samples. Descriptors + Laplacian alone (`FitConfig::default()`) give the mirrored map on
 /// left/right-symmetric shapes (TOSCA cat: mean error 0.49); the orientation term fixes it.
 /// [`PipelineConfig::plain`] is the descriptor + Laplacian energy with dense ZoomOut.
 #[derive(Clone, Debug)]
@@ -145,13 +151,19 @@ pub struct PipelineConfig {
     pub descriptor_k: usize,
     /// Keep every `descriptor_step`-th WKS column (default 1, pyFM's `subsample_step`).
     pub descriptor_step: usize,
-    /// The estimation; its `k1 = k2` is the fit size `k_fit` (default 50 × 50, w_d = 0.1,
+    /// The estimation; its `k1 = k2` is the fit size `k_fit` (default 30 × 30, w_d = 0.1,
     /// w_l = 1e-3, w_dc = 1, w_o = 1 relative and orientation-preserving, operator stride 5).
     pub fit: FitConfig,
-    /// ICP after the fit (default `None`: off, as ZoomOut starts from the fit).
+    /// ICP after the fit (default `Some`: 10 iterations); ZoomOut then starts from the ICP
+    /// map. `None`: off.
     pub icp: Option<IcpConfig>,
-    /// ZoomOut after the fit / ICP (default `Some`, 50 → 100 in steps of 5: pyFM's
-    /// `zoomout_refine(nit = 10, step = 5)`). `None` keeps the fitted map.
+    /// Fast ICP ([`crate::icp_sampled`]) on this many Euclidean farthest-point samples of each
+    /// shape (default `None`: dense ICP on every vertex). Measured on the hires cat pair
+    /// (27,894 vertices): after dense ICP, ZoomOut ends at a mean error of 0.0345; after fast ICP
+    /// on 500 or 5000 samples, in a partly mirrored map (0.114, flip rate 0.23).
+    pub icp_samples: Option<usize>,
+    /// ZoomOut after the fit / ICP (default `Some`, k_fit → 100 in steps of 5: pyFM's
+    /// `zoomout_refine(nit = 14, step = 5)` from 30). `None` keeps the fitted (or ICP) map.
     pub zoomout: Option<ZoomOutConfig>,
     /// The size `k0` of the leading block of the fitted map ZoomOut starts from (default
     /// `None`: the whole fitted map, `k0 = k_fit`).
@@ -182,12 +194,15 @@ impl Default for PipelineConfig {
             descriptor_k: 100,
             descriptor_step: 1,
             fit: FitConfig {
+                k1: 30,
+                k2: 30,
                 descriptor_commutativity_weight: 1.0,
                 orientation_weight: 1.0,
                 operator_stride: 5,
                 ..FitConfig::default()
             },
-            icp: None,
+            icp: Some(IcpConfig::default()),
+            icp_samples: None,
             zoomout: Some(ZoomOutConfig { k_max: 100, step: 5, ..ZoomOutConfig::default() }),
             zoomout_k0: None,
             zoomout_samples: Some(500),
@@ -199,11 +214,12 @@ impl Default for PipelineConfig {
 }
 
 impl PipelineConfig {
-    /// The descriptor + Laplacian-commutativity energy only (pyFM's `fit(w_dcomm = 0)`, solved
-    /// by the per-row closed form) and dense ZoomOut; otherwise as [`PipelineConfig::default`].
+    /// The descriptor + Laplacian-commutativity energy only (pyFM's `fit(w_dcomm = 0)` at 50 × 50,
+    /// solved by the per-row closed form), no ICP and dense ZoomOut; otherwise as
+    /// [`PipelineConfig::default`].
     #[must_use]
     pub fn plain() -> Self {
-        Self { fit: FitConfig::default(), zoomout_samples: None, ..Self::default() }
+        Self { fit: FitConfig::default(), icp: None, zoomout_samples: None, ..Self::default() }
     }
 }
 
@@ -333,11 +349,36 @@ pub fn match_shapes(
     let mut T = T_fit.clone();
     let mut icp_out = None;
     let mut icp_info = None;
+    // Farthest-point samples of both shapes for fast ICP and fast ZoomOut: one run with the
+    // larger count, each stage taking its prefix (farthest-point sampling is incremental, so a
+    // prefix is the sampling with that count). Their time is counted in the first of the two
+    // stages that runs.
+    let t_samples = Instant::now();
+    let wanted = |n: Option<usize>, on: bool| if on { n.unwrap_or(0) } else { 0 };
+    let n_fps = wanted(config.icp_samples, config.icp.is_some())
+        .max(wanted(config.zoomout_samples, config.zoomout.is_some()));
+    let samples = if n_fps > 0 {
+        let (s1, s2) = rayon::join(
+            || farthest_point_sampling(mesh1, n_fps, FpsMetric::Euclidean, 0),
+            || farthest_point_sampling(mesh2, n_fps, FpsMetric::Euclidean, 0),
+        );
+        Some((s1?, s2?))
+    } else {
+        None
+    };
+    let prefix = |n: Option<usize>| match (&samples, n) {
+        (Some((s1, s2)), Some(n)) => Some((&s1[..n.min(s1.len())], &s2[..n.min(s2.len())])),
+        _ => None,
+    };
+    let mut sampling = t_samples.elapsed().as_secs_f64();
     if let Some(icp_config) = &config.icp {
         progress.event(Event::Started(Stage::Icp));
         let t = Instant::now();
-        let (C_icp, T_icp, info) = icp(&C, &b1, &b2, icp_config)?;
-        timings.icp = finish(progress, Stage::Icp, t);
+        let (C_icp, T_icp, info) = match prefix(config.icp_samples) {
+            None => icp(&C, &b1, &b2, icp_config)?,
+            Some((s1, s2)) => icp_sampled(&C, &b1, &b2, s1, s2, icp_config)?,
+        };
+        timings.icp = finish(progress, Stage::Icp, t) + std::mem::take(&mut sampling);
         C = C_icp.clone();
         T = T_icp.clone();
         icp_out = Some((C_icp, T_icp));
@@ -350,17 +391,11 @@ pub fn match_shapes(
         let t = Instant::now();
         let k0 = config.zoomout_k0.unwrap_or(C.k1().min(C.k2()));
         let start = C.truncated(k0, k0)?;
-        let (C_zo, T_zo, info) = match config.zoomout_samples {
+        let (C_zo, T_zo, info) = match prefix(config.zoomout_samples) {
             None => zoomout(&start, &b1, &b2, zo)?,
-            Some(n_samples) => {
-                let (s1, s2) = rayon::join(
-                    || farthest_point_sampling(mesh1, n_samples, FpsMetric::Euclidean, 0),
-                    || farthest_point_sampling(mesh2, n_samples, FpsMetric::Euclidean, 0),
-                );
-                zoomout_sampled(&start, &b1, &b2, &s1?, &s2?, zo)?
-            }
+            Some((s1, s2)) => zoomout_sampled(&start, &b1, &b2, s1, s2, zo)?,
         };
-        timings.zoomout = finish(progress, Stage::ZoomOut, t);
+        timings.zoomout = finish(progress, Stage::ZoomOut, t) + sampling;
         C = C_zo;
         T = T_zo;
         zoomout_info = Some(info);

@@ -254,23 +254,8 @@ pub fn zoomout_sampled(
     config: &ZoomOutConfig,
 ) -> Result<(FunctionalMap, PointMap, ZoomOutInfo)> {
     let schedule = Schedule::new(C_12, config, None)?;
-    let Phi1 = basis1.leading(schedule.k1_max, 1)?;
-    let Phi2 = basis2.leading(schedule.k2_max, 2)?;
-    let (n1, n2) = (basis1.n_vertices(), basis2.n_vertices());
-    for (samples, n) in [(samples1, n1), (samples2, n2)] {
-        if samples.is_empty() {
-            return Err(Error::Empty { what: "sample set" });
-        }
-        if let Some(&sample) = samples.iter().find(|&&v| v as usize >= n) {
-            return Err(Error::SampleOutOfRange { sample, n2: n });
-        }
-    }
-    if samples2.len() < schedule.k2_max {
-        return Err(Error::TooFewSamples { samples: samples2.len(), k2: schedule.k2_max });
-    }
-    // Sampled bases (rows of the samples) and the sampled map as a map between sample sets.
-    let S1 = Mat::from_fn(samples1.len(), schedule.k1_max, |r, j| Phi1[(samples1[r] as usize, j)]);
-    let S2 = Mat::from_fn(samples2.len(), schedule.k2_max, |r, j| Phi2[(samples2[r] as usize, j)]);
+    let (S1, S2) = sampled_bases(basis1, basis2, samples1, samples2, schedule.k1_max, schedule.k2_max)?;
+    let n1 = basis1.n_vertices();
     let mut C = C_12.C_12().to_owned();
     let mut previous: Option<Vec<u32>> = None;
     let mut iterations = Vec::new();
@@ -294,6 +279,83 @@ pub fn zoomout_sampled(
     let nn = fmap_to_p2p_neighbors(C.as_ref(), basis1, basis2, config.method)?;
     let info = ZoomOutInfo { iterations, final_energy: mean(&nn.sq_dist) };
     Ok((FunctionalMap::new(C)?, PointMap::new(nn.index, n1)?, info))
+}
+
+/// Fast (sub-sampled) ICP: the iterations of [`icp`] on the sampled vertices only, as
+/// [`zoomout_sampled`] does for ZoomOut, at the fixed size of `C_12`:
+///
+/// ```text
+/// T_21(y) = argmin_{x ∈ samples1} ‖Φ1[x, :k1] C_12ᵀ − Φ2[y, :k2]‖     for y ∈ samples2,
+/// C_12    = orth( argmin_C ‖Φ2[samples2, :k2] C − Φ1[T_21(samples2), :k1]‖_F )
+/// ```
+///
+/// (`orth`: the nearest matrix with orthonormal columns or rows, as in [`icp`]); only the final
+/// point map is dense. Cost per iteration `O(s1 s2 k + s2 k²)` instead of `O(n1 n2 k)`; the
+/// energies of the info are over the samples, except `final_energy` (all vertices).
+///
+/// # Errors
+/// As [`icp`]; [`Error::SampleOutOfRange`], [`Error::Empty`], [`Error::TooFewSamples`] (fewer
+/// than k2 samples of shape 2) and [`Error::NotPositiveDefinite`] as [`zoomout_sampled`].
+pub fn icp_sampled(
+    C_12: &FunctionalMap,
+    basis1: &ShapeBasis<'_>,
+    basis2: &ShapeBasis<'_>,
+    samples1: &[u32],
+    samples2: &[u32],
+    config: &IcpConfig,
+) -> Result<(FunctionalMap, PointMap, IcpInfo)> {
+    if config.tol.is_nan() || config.tol < 0.0 {
+        return Err(Error::InvalidParameter { name: "tol", value: config.tol, expected: "a value ≥ 0" });
+    }
+    let (k2, k1) = (C_12.k2(), C_12.k1());
+    let (S1, S2) = sampled_bases(basis1, basis2, samples1, samples2, k1, k2)?;
+    let mut C = C_12.C_12().to_owned();
+    let mut iterations = Vec::new();
+    let mut converged = false;
+    for _ in 0..config.max_iterations {
+        let nn = sampled_neighbors(C.as_ref(), S1.as_ref(), S2.as_ref(), config.method)?;
+        let energy = mean(&nn.sq_dist);
+        let C_new = orthogonal_projection(&sampled_lstsq(S1.as_ref(), S2.as_ref(), &nn.index, k1, k2)?)?;
+        let change = max_abs_diff(&C_new, &C);
+        C = C_new;
+        iterations.push(IcpIteration { energy, change });
+        if change <= config.tol {
+            converged = true;
+            break;
+        }
+    }
+    let nn = fmap_to_p2p_neighbors(C.as_ref(), basis1, basis2, config.method)?;
+    let info = IcpInfo { iterations, converged, final_energy: mean(&nn.sq_dist) };
+    Ok((FunctionalMap::new(C)?, PointMap::new(nn.index, basis1.n_vertices())?, info))
+}
+
+/// The rows of the samples of the leading `k1` / `k2` basis functions (`S1`, `S2`), after
+/// checking the sample sets (non-empty, vertices of their shape, at least `k2` of shape 2 so
+/// that the sampled least squares are determined).
+fn sampled_bases(
+    basis1: &ShapeBasis<'_>,
+    basis2: &ShapeBasis<'_>,
+    samples1: &[u32],
+    samples2: &[u32],
+    k1: usize,
+    k2: usize,
+) -> Result<(Mat<f64>, Mat<f64>)> {
+    let Phi1 = basis1.leading(k1, 1)?;
+    let Phi2 = basis2.leading(k2, 2)?;
+    for (samples, n) in [(samples1, basis1.n_vertices()), (samples2, basis2.n_vertices())] {
+        if samples.is_empty() {
+            return Err(Error::Empty { what: "sample set" });
+        }
+        if let Some(&sample) = samples.iter().find(|&&v| v as usize >= n) {
+            return Err(Error::SampleOutOfRange { sample, n2: n });
+        }
+    }
+    if samples2.len() < k2 {
+        return Err(Error::TooFewSamples { samples: samples2.len(), k2 });
+    }
+    let S1 = Mat::from_fn(samples1.len(), k1, |r, j| Phi1[(samples1[r] as usize, j)]);
+    let S2 = Mat::from_fn(samples2.len(), k2, |r, j| Phi2[(samples2[r] as usize, j)]);
+    Ok((S1, S2))
 }
 
 /// Nearest neighbours between sampled embeddings (indices into the sample list of shape 1).

@@ -8,8 +8,8 @@ use faer::sparse::SparseColMat;
 use faer::{Mat, MatRef};
 use opsurf_fem_operators::{MassKind, mass};
 use opsurf_fmap::{
-    Error, FitConfig, FunctionalMap, IcpConfig, P2pMethod, PointMap, ShapeBasis, ZoomOutConfig, fit,
-    fmap_to_p2p, icp, p2p_to_fmap, p2p_to_fmap_lstsq, zoomout,
+    Error, FitConfig, FpsMetric, FunctionalMap, IcpConfig, P2pMethod, PointMap, ShapeBasis, ZoomOutConfig,
+    farthest_point_sampling, fit, fmap_to_p2p, icp, icp_sampled, p2p_to_fmap, p2p_to_fmap_lstsq, zoomout,
 };
 use opsurf_mesh_io::TriMesh;
 use opsurf_mesh_io::generate::perturbed_icosphere;
@@ -283,6 +283,54 @@ fn icp_returns_to_the_ground_truth_from_a_perturbed_map() {
     assert!(diag < 1e-6 && orth < 1e-10, "{diag:e} {orth:e}");
     assert!(info.converged, "ICP did not converge: {:?}", info.iterations);
     assert!(info.final_energy <= info.iterations[0].energy);
+}
+
+/// Fast ICP on corresponding sample sets (every third vertex of the copy and their ground-truth
+/// images) returns to the ground truth as dense ICP does; too few samples for k2, or a sample
+/// that is not a vertex, are errors.
+#[test]
+fn sampled_icp_returns_to_the_ground_truth_from_a_perturbed_map() {
+    let mesh = perturbed_icosphere(3, 0.3, 11);
+    let (copy, gt) = permuted_rigid_copy(&mesh, 21, 1.0);
+    let k = 20;
+    let (s1, s2) = (Shape::new(&mesh, k, MassKind::Lumped), Shape::new(&copy, k, MassKind::Lumped));
+    let (b1, b2) = (s1.view(), s2.view());
+    let T_gt = PointMap::new(gt.clone(), mesh.n_vertices()).unwrap();
+    let C_gt = p2p_to_fmap(&T_gt, &b1, &b2, k, k).unwrap();
+    let mut s = 4;
+    let noisy =
+        FunctionalMap::new(Mat::from_fn(k, k, |i, j| C_gt.C_12()[(i, j)] + 0.05 * (lcg(&mut s) - 0.5)))
+            .unwrap();
+    let samples2: Vec<u32> = (0..copy.n_vertices() as u32).step_by(3).collect();
+    let samples1: Vec<u32> = samples2.iter().map(|&y| gt[y as usize]).collect();
+    let (C, T, info) = icp_sampled(&noisy, &b1, &b2, &samples1, &samples2, &IcpConfig::default()).unwrap();
+    assert_eq!(T.T_21(), &gt[..], "{} vertices differ", T.count_differences(&T_gt));
+    let (diag, orth) = signed_identity_errors(C.C_12());
+    assert!(diag < 1e-6 && orth < 1e-10, "{diag:e} {orth:e}");
+    assert!(info.converged, "sampled ICP did not converge: {:?}", info.iterations);
+    assert!(info.iterations.last().unwrap().energy <= info.iterations[0].energy);
+    let few = &samples2[..k - 1];
+    assert!(matches!(
+        icp_sampled(&noisy, &b1, &b2, &samples1, few, &IcpConfig::default()),
+        Err(Error::TooFewSamples { .. })
+    ));
+    let outside = [mesh.n_vertices() as u32];
+    assert!(matches!(
+        icp_sampled(&noisy, &b1, &b2, &outside, &samples2, &IcpConfig::default()),
+        Err(Error::SampleOutOfRange { .. })
+    ));
+}
+
+/// The pipeline takes fast ICP's and fast ZoomOut's samples as prefixes of one run: farthest-
+/// point sampling is incremental, so the first n of m ≥ n samples are the n-sample run.
+#[test]
+fn farthest_point_samples_are_prefixes_of_longer_runs() {
+    let mesh = perturbed_icosphere(3, 0.3, 11);
+    for metric in [FpsMetric::Euclidean, FpsMetric::EdgeGraph] {
+        let long = farthest_point_sampling(&mesh, 300, metric, 0).unwrap();
+        let short = farthest_point_sampling(&mesh, 50, metric, 0).unwrap();
+        assert_eq!(&long[..50], &short[..]);
+    }
 }
 
 #[test]

@@ -12,8 +12,8 @@ use opsurf_mesh_io::TriMesh;
 use opsurf_mesh_io::generate::perturbed_icosphere;
 use opsurf_reconstruct::deform::{
     Conjugation, DeformationFitConfig, FullOptions, PoseTransferOptions, ReducedOptions, RigidPart,
-    TruncatedOptions, conjugate, descriptor_coefficients, fit_with_deformations, recover_full,
-    recover_reduced, recover_truncated, remove_rigid, synthesize_field, transfer_pose,
+    TargetRecovery, TruncatedOptions, conjugate, descriptor_coefficients, fit_with_deformations,
+    recover_full, recover_reduced, recover_truncated, remove_rigid, synthesize_field, transfer_pose,
 };
 use opsurf_shape_diff::deform::project;
 use opsurf_shape_diff::{BasisOperators, Deformable};
@@ -187,7 +187,11 @@ fn stepped_transfer_of_a_finite_motion_to_an_isometric_copy_converges_with_steps
     for steps in [1, 4, 16] {
         let options = PoseTransferOptions {
             steps,
-            recovery: TruncatedOptions { mu_smooth: 1e-5, max_iterations: 400, tol: 1e-10 },
+            recovery: TargetRecovery::Field(TruncatedOptions {
+                mu_smooth: 1e-5,
+                max_iterations: 400,
+                tol: 1e-10,
+            }),
             ..PoseTransferOptions::default()
         };
         let mut calls = 0;
@@ -229,6 +233,110 @@ fn stepped_transfer_of_a_finite_motion_to_an_isometric_copy_converges_with_steps
         )
         .is_err()
     );
+}
+
+/// A deterministic pseudo-random k_N × k_M matrix with entries in [−1, 1].
+fn noise(rows: usize, cols: usize, seed: u64) -> Mat<f64> {
+    let v = rand_vec(rows * cols, seed);
+    Mat::from_fn(rows, cols, |i, j| v[i * cols + j])
+}
+
+/// `‖conj(C + E) − conj(C)‖_F / ‖conj(C)‖_F` for a perturbation of relative size `eps`.
+fn conjugation_sensitivity(D: &Mat<f64>, C: &Mat<f64>, how: Conjugation, eps: f64) -> f64 {
+    let E = noise(C.nrows(), C.ncols(), 5);
+    let Cp = C + faer::Scale(eps * C.norm_l2() / E.norm_l2()) * &E;
+    let a = conjugate(D.as_ref(), C.as_ref(), how).unwrap();
+    let b = conjugate(D.as_ref(), Cp.as_ref(), how).unwrap();
+    (&b - &a).norm_l2() / a.norm_l2()
+}
+
+#[test]
+fn polar_conjugation_keeps_the_operator_norm_where_the_pseudo_inverse_inflates_it() {
+    // An ill-conditioned map as between non-isometric shapes: C = U Σ Vᵀ with σ from 1 down to
+    // 10⁻³ (the cat → lion ground-truth map at k = 100 has σ_min / σ_max = 5·10⁻⁴).
+    let k = 20;
+    let U = noise(k, k, 1).qr().compute_Q();
+    let V = noise(k, k, 2).qr().compute_Q();
+    let sigma: Vec<f64> = (0..k).map(|i| 10f64.powf(-3.0 * i as f64 / (k - 1) as f64)).collect();
+    let C = &U * Mat::from_fn(k, k, |i, j| if i == j { sigma[i] } else { 0.0 }) * V.transpose();
+    let B = noise(k, k, 3);
+    let D = &B + B.transpose();
+    // The polar factor is U Vᵀ: Q D Qᵀ keeps the spectrum of D.
+    let P = conjugate(D.as_ref(), C.as_ref(), Conjugation::Polar).unwrap();
+    let Q = &U * V.transpose();
+    let expected = &Q * &D * Q.transpose();
+    assert!((&P - &expected).norm_l2() <= 1e-10 * expected.norm_l2());
+    // ... and does not depend on the scale of C.
+    let P2 = conjugate(D.as_ref(), (faer::Scale(7.0) * &C).as_ref(), Conjugation::Polar).unwrap();
+    assert!((&P2 - &P).norm_l2() <= 1e-10 * P.norm_l2());
+    // Q D Qᵀ has the norm of D; C D C⁺ rescales entry (a, b) by σ_a / σ_b and inflates it.
+    let pinv = conjugate(D.as_ref(), C.as_ref(), Conjugation::PseudoInverse).unwrap();
+    assert!((P.norm_l2() / D.norm_l2() - 1.0).abs() < 1e-10);
+    assert!(pinv.norm_l2() > 10.0 * D.norm_l2(), "‖C D C⁺‖ = {} vs ‖D‖ = {}", pinv.norm_l2(), D.norm_l2());
+    // A perturbation of C changes Q D Qᵀ to first order (2 ‖E‖ / (σ_{k−1} + σ_k) bounds the
+    // change of Q; measured 34 ε here).
+    let eps = 1e-4;
+    let polar = conjugation_sensitivity(&D, &C, Conjugation::Polar, eps);
+    let pinv_change = conjugation_sensitivity(&D, &C, Conjugation::PseudoInverse, eps);
+    eprintln!(
+        "relative change for a 1e-4 perturbation of C: polar {polar:.3e}, pseudo-inverse {pinv_change:.3e}"
+    );
+    assert!(polar < 100.0 * eps, "polar: {polar}");
+    let cond = opsurf_reconstruct::deform::map_conditioning(C.as_ref()).unwrap();
+    assert!((cond.sigma_max - 1.0).abs() < 1e-10 && (cond.sigma_min - 1e-3).abs() < 1e-12);
+}
+
+/// A smooth finite bend of the unit-ish icosphere (x-dependent rotation about the z axis).
+fn bent(mesh: &TriMesh, angle: f64) -> TriMesh {
+    let p = mesh
+        .positions()
+        .iter()
+        .map(|x| {
+            let a = angle * (x[0] + 1.0) / 2.0;
+            let (c, s) = (a.cos(), a.sin());
+            [c * x[0] - s * x[1], s * x[0] + c * x[1] + 0.2 * x[0] * x[0], 1.1 * x[2]]
+        })
+        .collect();
+    mesh.with_positions(p).unwrap()
+}
+
+#[test]
+fn default_transfer_through_the_identity_map_reproduces_the_source_pose_and_is_stable() {
+    // Self-transfer (C = I): the pose must be reproduced much better than by the rest shape,
+    // and a 1 % perturbation of C must change the result by a small fraction of the motion.
+    let mesh = perturbed_icosphere(3, 0.05, 4);
+    let pose = bent(&mesh, 0.6);
+    let k = 40;
+    let b = basis(&mesh, k);
+    let area: f64 = opsurf_fem_operators::face_areas(&pose).iter().sum();
+    let nrms =
+        |p: &[[f64; 3]]| opsurf_reconstruct::procrustes(p, pose.positions()).unwrap().rms / area.sqrt();
+    let rest = nrms(mesh.positions());
+    let options = PoseTransferOptions {
+        recovery: TargetRecovery::Reduced {
+            q: 30,
+            options: ReducedOptions { mu_l2: 1e-2, mu_smooth: 0.0, rank_tol: 1e-10 },
+        },
+        ..PoseTransferOptions::default()
+    };
+    let I = Mat::<f64>::identity(k, k);
+    let out = transfer_pose(&mesh, &pose, &mesh, b.Phi(), b.Phi(), I.as_ref(), &options, |_, _| {}).unwrap();
+    let err = nrms(&out.positions);
+    let Cp = &I + faer::Scale(0.01 / k as f64) * noise(k, k, 9);
+    let out_p =
+        transfer_pose(&mesh, &pose, &mesh, b.Phi(), b.Phi(), Cp.as_ref(), &options, |_, _| {}).unwrap();
+    let change = opsurf_reconstruct::procrustes(&out_p.positions, &out.positions).unwrap().rms / area.sqrt();
+    eprintln!(
+        "self-transfer: rest {rest:.4}, transferred {err:.4}, change under a 1 % perturbation {change:.2e}"
+    );
+    assert!(err < 0.25 * rest, "transferred {err} vs rest {rest}");
+    assert!(change < 0.05 * rest, "perturbation changed the result by {change} (rest {rest})");
+    // q above the basis is an error.
+    let bad = PoseTransferOptions {
+        recovery: TargetRecovery::Reduced { q: k + 1, options: ReducedOptions::default() },
+        ..options
+    };
+    assert!(transfer_pose(&mesh, &pose, &mesh, b.Phi(), b.Phi(), I.as_ref(), &bad, |_, _| {}).is_err());
 }
 
 /// Descriptor coefficients, eigenvalues and the fixed first entry of a pair of bases.

@@ -12,9 +12,13 @@
 //! * **deformation transfer** (§4.6) of cat poses to the lion reference through the functional
 //!   map of the opsurf pipeline (`opsurf match` defaults between the rest shapes) and, as a
 //!   control, through the map induced by `lion2cat.txt`: vertex RMS after Procrustes / √area
-//!   against the matching lion pose, compared with the rest lion (doing nothing). The control
-//!   must beat doing nothing on average. PNG renders (source pose, transferred through each map,
-//!   expected) go to `target/deform/`.
+//!   against the matching lion pose, compared with the rest lion (doing nothing). Both maps must
+//!   beat doing nothing on average (the induced map by 10 %, the opsurf map by 5 %), and a 1 %
+//!   perturbation of the opsurf map must change the transferred pose by less than 5 % of the
+//!   rest error (stability: the default conjugation through the polar factor of C and the
+//!   reduced-basis recovery; `C D C⁺` with the full-field CG recovery turned the lion into
+//!   spikes). PNG renders (source pose, transferred through each map, expected) go to
+//!   `target/deform/`.
 //!
 //! `OPSURF_DEFORM_POSES` (a comma-separated list such as `01,05`, or `all`) selects the poses
 //! transferred; the default is poses 01 and 05 (the verify time budget). `cargo xtask
@@ -55,8 +59,11 @@ const K_FIT: usize = 30;
 /// rate (0.464 vs 0.429): the cat/lion deformation operators commute poorly with any map in
 /// this basis (relative commutativity residual ≥ 1.1 at the solution).
 const BETA: f64 = 0.1;
-/// Basis size of the transfer.
-const K_TRANSFER: usize = 60;
+/// Basis size of the transfer (the pipeline's ZoomOut ends at 100; the field basis of the
+/// recovery is the default q = 60 of `PoseTransferOptions`).
+const K_TRANSFER: usize = 100;
+/// Relative size `‖E‖_F / ‖C‖_F` of the perturbation of the opsurf map in the stability check.
+const PERTURBATION: f64 = 0.01;
 /// Poses transferred by default (the verify budget); `OPSURF_DEFORM_POSES=all` runs all 9.
 const DEFAULT_POSES: &[&str] = &["01", "05"];
 
@@ -167,12 +174,26 @@ pub(crate) fn deformation(shared: &Path, checks: &mut Vec<Check>) {
         Err(e) => checks.push(Check::failed("deform/§4.7: map inference cat → lion", &e)),
     }
     match transfers(&cat, &lion, &map, &out_dir) {
-        Ok((ratio, detail)) => checks.push(Check::measured(
-            "deform/§4.6: cat → lion transfer, induced map: mean RMS(transferred)/RMS(rest) over poses",
-            ratio,
-            0.9,
-            detail,
-        )),
+        Ok(t) => {
+            checks.push(Check::measured(
+                "deform/§4.6: cat → lion transfer, induced map: mean RMS(transferred)/RMS(rest) over poses",
+                t.induced,
+                0.9,
+                t.detail.clone(),
+            ));
+            checks.push(Check::measured(
+                "deform/§4.6: cat → lion transfer, opsurf map: mean RMS(transferred)/RMS(rest) over poses",
+                t.opsurf,
+                0.95,
+                t.detail,
+            ));
+            checks.push(Check::measured(
+                "deform/§4.6: opsurf-map transfer, change under a 1 % perturbation of C / RMS(rest)",
+                t.stability,
+                0.05,
+                format!("first pose; ‖E‖_F = {PERTURBATION} ‖C‖_F, pseudo-random"),
+            ));
+        }
         Err(e) => checks.push(Check::failed("deform/§4.6: cat → lion transfer", &e)),
     }
 }
@@ -295,7 +316,26 @@ fn render(path: &Path, panels: &[(&str, &TriMesh)]) -> Result<()> {
     Ok(())
 }
 
-fn transfers(cat: &Sequence, lion: &Sequence, map: &[u32], out_dir: &Path) -> Result<(f64, String)> {
+/// Results of the transfer experiment.
+struct Transfers {
+    /// Mean RMS(transferred) / RMS(rest) through the induced map.
+    induced: f64,
+    /// The same through the opsurf pipeline map.
+    opsurf: f64,
+    /// Procrustes RMS between the transfers through C and C + E, over RMS(rest) (first pose).
+    stability: f64,
+    detail: String,
+}
+
+/// `C + E` with a deterministic pseudo-random E of `‖E‖_F = rel ‖C‖_F`.
+fn perturbed(C: &Mat<f64>, rel: f64) -> Mat<f64> {
+    let v = opsurf_test_support::rand_vec(C.nrows() * C.ncols(), 11);
+    let E = Mat::from_fn(C.nrows(), C.ncols(), |i, j| v[i * C.ncols() + j]);
+    C + faer::Scale(rel * C.norm_l2() / E.norm_l2().max(f64::MIN_POSITIVE)) * &E
+}
+
+#[allow(clippy::too_many_lines)]
+fn transfers(cat: &Sequence, lion: &Sequence, map: &[u32], out_dir: &Path) -> Result<Transfers> {
     let t0 = Instant::now();
     let wanted: Option<Vec<String>> = match std::env::var("OPSURF_DEFORM_POSES") {
         Ok(s) if s.trim() == "all" => None,
@@ -325,7 +365,8 @@ fn transfers(cat: &Sequence, lion: &Sequence, map: &[u32], out_dir: &Path) -> Re
     ];
     let options = PoseTransferOptions::default();
     let mut parts = Vec::new();
-    let mut ratios = Vec::new();
+    let (mut ratios, mut ratios_opsurf) = (Vec::new(), Vec::new());
+    let mut stability = None;
     for ((name_c, pose_c), (name_l, pose_l)) in cat.poses.iter().zip(&lion.poses) {
         let tag = name_c.trim_start_matches("cat-");
         if wanted.as_ref().is_some_and(|w| !w.iter().any(|p| p == tag)) {
@@ -349,8 +390,40 @@ fn transfers(cat: &Sequence, lion: &Sequence, map: &[u32], out_dir: &Path) -> Re
             let rms = normalised_rms(&out.positions, pose_l)?;
             if *label == "induced" {
                 ratios.push(rms / rest_rms);
+            } else {
+                ratios_opsurf.push(rms / rest_rms);
             }
-            let _ = write!(line, ", {label} {rms:.4} ({:.0} s)", t.elapsed().as_secs_f64());
+            let residuals: Vec<String> =
+                out.steps.iter().map(|s| format!("{:.2}", s.relative_residual)).collect();
+            let _ = write!(
+                line,
+                ", {label} {rms:.4} ({:.0} s; σ(C) ∈ [{:.1e}, {:.2}]; step residuals {})",
+                t.elapsed().as_secs_f64(),
+                out.map.sigma_min,
+                out.map.sigma_max,
+                residuals.join(" ")
+            );
+            if *label == "opsurf" && stability.is_none() {
+                let Cp = perturbed(C, PERTURBATION);
+                let outp = transfer_pose(
+                    &cat.reference,
+                    pose_c,
+                    &lion.reference,
+                    PM.as_ref(),
+                    PN.as_ref(),
+                    Cp.as_ref(),
+                    &options,
+                    |_, _| {},
+                )?;
+                let change = opsurf_reconstruct::procrustes(&outp.positions, &out.positions)?.rms
+                    / area(pose_l).sqrt();
+                let _ = write!(
+                    line,
+                    ", opsurf with C + E {:.4} (change {change:.2e})",
+                    normalised_rms(&outp.positions, pose_l)?
+                );
+                stability = Some(change / rest_rms);
+            }
             results.push((label, lion.reference.with_positions(out.positions)?));
         }
         let panels: Vec<(&str, &TriMesh)> = std::iter::once(("cat pose", pose_c))
@@ -368,12 +441,19 @@ fn transfers(cat: &Sequence, lion: &Sequence, map: &[u32], out_dir: &Path) -> Re
     if ratios.is_empty() {
         return Err(anyhow!("no pose selected (OPSURF_DEFORM_POSES)"));
     }
-    let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
+    let mean = |r: &[f64]| r.iter().sum::<f64>() / r.len().max(1) as f64;
     parts.push(format!(
-        "k = {k}, {} steps, {:.0} s; renders in {}",
+        "k = {k}, {} steps, {:?}, {:?}, {:.0} s; renders in {}",
         options.steps,
+        options.conjugation,
+        options.recovery,
         t0.elapsed().as_secs_f64(),
         out_dir.display()
     ));
-    Ok((mean, parts.join("; ")))
+    Ok(Transfers {
+        induced: mean(&ratios),
+        opsurf: mean(&ratios_opsurf),
+        stability: stability.unwrap_or(f64::NAN),
+        detail: parts.join("; "),
+    })
 }

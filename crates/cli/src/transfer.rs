@@ -3,8 +3,10 @@
 //!
 //! The source motion `U = X' − X` is split into T steps; each step's operator
 //! `D_M = Φ_Mᵀ Δ_{U/T}(X_{s+½}) Φ_M` is carried to the target by the functional map
-//! C (`C D_M C⁺`), and the target step is recovered as a full field by matrix-free CG at the
-//! current target geometry. C is either computed by the opsurf functional-map pipeline between
+//! C (by default through its orthogonal polar factor Q, `Q D_M Qᵀ`, which is stable under
+//! perturbations of C; `--conjugation pseudo-inverse` gives `C D_M C⁺`), and the target step
+//! is recovered at the current target geometry in the first q eigenfunctions per coordinate
+//! (default; `--recovery field` recovers the full field by matrix-free CG instead). C is either computed by the opsurf functional-map pipeline between
 //! the rest shapes (`opsurf match` defaults; the default when the vertex counts differ, or with
 //! `--fmap`), or induced by a vertex map (`--map`, one 0-based source vertex per target vertex,
 //! e.g. `lion2cat.txt`: `C = Φ_Nᵀ A_N Π_NM Φ_M`), which is used only to build C; with `--expected`
@@ -19,7 +21,8 @@ use opsurf_fem_operators::MassKind;
 use opsurf_fmap::{NoProgress, PipelineConfig, match_shapes};
 use opsurf_mesh_io::TriMesh;
 use opsurf_reconstruct::deform::{
-    Conjugation, PoseTransfer, PoseTransferOptions, TransferStep, TruncatedOptions, transfer_pose,
+    Conjugation, PoseTransfer, PoseTransferOptions, ReducedOptions, TargetRecovery, TransferStep,
+    TruncatedOptions, transfer_pose,
 };
 use opsurf_spectral::{EigsOptions, laplacian_basis};
 use std::path::PathBuf;
@@ -44,21 +47,32 @@ pub(crate) struct TransferArgs {
     /// Compute the functional map with the opsurf pipeline even when the vertex counts agree.
     #[arg(long, conflicts_with = "map")]
     fmap: bool,
-    /// Basis size on the source and on the target.
-    #[arg(long, default_value_t = 60)]
+    /// Basis size on the source and on the target (the operators are k × k).
+    #[arg(long, default_value_t = 100)]
     k: usize,
     /// Number of time steps the source motion is split into.
     #[arg(long, default_value_t = 8)]
     steps: usize,
-    /// Smoothness weight of the target recovery (relative).
-    #[arg(long, default_value_t = 1e-4)]
+    /// How the target steps are recovered: `reduced` (U in q eigenfunctions per coordinate) or
+    /// `field` (the full field by CG).
+    #[arg(long, value_enum, default_value_t = RecoveryArg::Reduced)]
+    recovery: RecoveryArg,
+    /// Field basis size q of the reduced recovery (at most --k; default min(60, k)).
+    #[arg(long)]
+    q: Option<usize>,
+    /// Tikhonov weight μ_1 of the reduced recovery (relative to the Gram scale).
+    #[arg(long, default_value_t = 1e-2)]
+    reg: f64,
+    /// Smoothness weight of the target recovery (relative; for `field` 1e-4 is a usual value).
+    #[arg(long, default_value_t = 0.0)]
     smooth: f64,
-    /// CG iterations per step.
+    /// CG iterations per step (`--recovery field`).
     #[arg(long, default_value_t = 300)]
     iterations: usize,
-    /// Use `C D Cᵀ` instead of `C D C⁺`.
-    #[arg(long)]
-    transpose: bool,
+    /// How operators are carried by C: `polar` (`Q D Qᵀ`, Q the orthogonal polar factor of C),
+    /// `pseudo-inverse` (`C D C⁺`) or `transpose` (`C D Cᵀ`).
+    #[arg(long, value_enum, default_value_t = ConjugationArg::Polar)]
+    conjugation: ConjugationArg,
     /// A ground-truth target pose to compare with (same connectivity as TARGET_REST).
     #[arg(long, value_name = "FILE")]
     expected: Option<PathBuf>,
@@ -68,6 +82,26 @@ pub(crate) struct TransferArgs {
     /// Write the report as JSON.
     #[arg(long, value_name = "FILE.json")]
     report: Option<PathBuf>,
+}
+
+/// `--recovery`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum RecoveryArg {
+    /// U = Ψ_q α per coordinate (Gram solve).
+    Reduced,
+    /// The full 3n field (matrix-free CG).
+    Field,
+}
+
+/// `--conjugation`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum ConjugationArg {
+    /// `Q D Qᵀ` with the orthogonal polar factor Q of C.
+    Polar,
+    /// `C D C⁺`.
+    PseudoInverse,
+    /// `C D Cᵀ`.
+    Transpose,
 }
 
 fn read(path: &PathBuf) -> Result<TriMesh> {
@@ -255,6 +289,13 @@ pub(crate) fn run(args: &TransferArgs, quiet: bool) -> Result<()> {
     if !(args.smooth.is_finite() && args.smooth >= 0.0) {
         bail!("--smooth {} must be finite and non-negative", args.smooth);
     }
+    if !(args.reg.is_finite() && args.reg >= 0.0) {
+        bail!("--reg {} must be finite and non-negative", args.reg);
+    }
+    let q = args.q.unwrap_or(args.k.min(60));
+    if args.recovery == RecoveryArg::Reduced && (q == 0 || q > args.k) {
+        bail!("--q {q} must be between 1 and --k {}", args.k);
+    }
     let expected = args.expected.as_ref().map(read).transpose()?;
     if let Some(e) = &expected
         && e.n_vertices() != n.n_vertices()
@@ -278,8 +319,22 @@ pub(crate) fn run(args: &TransferArgs, quiet: bool) -> Result<()> {
     let steps = args.steps;
     let options = PoseTransferOptions {
         steps,
-        conjugation: if args.transpose { Conjugation::Transpose } else { Conjugation::PseudoInverse },
-        recovery: TruncatedOptions { mu_smooth: args.smooth, max_iterations: args.iterations, tol: 1e-10 },
+        conjugation: match args.conjugation {
+            ConjugationArg::Polar => Conjugation::Polar,
+            ConjugationArg::PseudoInverse => Conjugation::PseudoInverse,
+            ConjugationArg::Transpose => Conjugation::Transpose,
+        },
+        recovery: match args.recovery {
+            RecoveryArg::Reduced => TargetRecovery::Reduced {
+                q,
+                options: ReducedOptions { mu_l2: args.reg, mu_smooth: args.smooth, rank_tol: 1e-10 },
+            },
+            RecoveryArg::Field => TargetRecovery::Field(TruncatedOptions {
+                mu_smooth: args.smooth,
+                max_iterations: args.iterations,
+                tol: 1e-10,
+            }),
+        },
     };
     let out = transfer_meshes(&m, &mp, &n, &bases, &options, |s, step| {
         if let Some(h) = spinner.handle() {
@@ -300,6 +355,10 @@ pub(crate) fn run(args: &TransferArgs, quiet: bool) -> Result<()> {
         "map": bases.description,
         "k": args.k,
         "steps": steps,
+        "conjugation": format!("{:?}", options.conjugation),
+        "recovery": format!("{:?}", options.recovery),
+        "map_sigma_max": out.map.sigma_max,
+        "map_sigma_min": out.map.sigma_min,
         "step_residuals": residuals,
         "step_rms": out.steps.iter().map(|s| s.step_rms).collect::<Vec<_>>(),
         "map_seconds": map_seconds,

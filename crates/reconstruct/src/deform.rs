@@ -430,21 +430,75 @@ pub fn remove_rigid(
 
 /// How the operator of the source is carried to the target by a functional map C
 /// (k_N × k_M, pulling coefficient vectors of M to N).
+///
+/// With the singular value decomposition `C = U Σ Vᵀ`:
+///
+/// * `C D C⁺ = U Σ (Vᵀ D V) Σ⁻¹ Uᵀ` rescales the entries of the operator by `σ_a / σ_b`: the
+///   transported operator is as large as `(σ_max / σ_min) ‖D‖`, and a perturbation `E` of C
+///   changes it by up to `O(‖E‖ ‖D‖ / σ_min²)`. Maps between non-isometric shapes have small
+///   singular values (the cat → lion map induced by the ground truth: σ_min = 0.024 at k = 60,
+///   6·10⁻⁴ at k = 120), so this is the hypersensitive choice.
+/// * `Q D Qᵀ` with the orthogonal polar factor `Q = U Vᵀ` (the orthogonal matrix nearest to C)
+///   keeps the spectrum of D (`‖Q D Qᵀ‖ = ‖D‖`), is invariant to a rescaling of C, and depends
+///   on C through Q only, whose perturbation is bounded by `2 ‖E‖ / (σ_{k−1} + σ_k)` — first
+///   order instead of the `1/σ²` of the inverse.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Conjugation {
-    /// `D_N = C D_M C⁺` with `C⁺ = (CᵀC)⁻¹Cᵀ` (operator transport, spec §2.4 / §4.6).
+    /// `D_N = Q D_M Qᵀ`, Q the orthogonal polar factor of C (stable; the default).
     #[default]
+    Polar,
+    /// `D_N = C D_M C⁺` with `C⁺ = (CᵀC)⁻¹Cᵀ` (operator transport, spec §2.4 / §4.6).
     PseudoInverse,
     /// `D_N = C D_M Cᵀ` (for near-orthogonal C, near-isometries).
     Transpose,
 }
 
-/// Carries a source operator D_M (k_M × k_M) to the target: `C D_M C⁺` or `C D_M Cᵀ`, then
-/// re-symmetrised `(D + Dᵀ)/2`.
+/// Conditioning of a functional map: its extreme singular values.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub struct MapConditioning {
+    /// Largest singular value of C.
+    pub sigma_max: f64,
+    /// Smallest singular value of C (`min(k_N, k_M)`-th).
+    pub sigma_min: f64,
+}
+
+/// The extreme singular values of C (reported by [`transfer_pose`]: the amplification of
+/// [`Conjugation::PseudoInverse`] is `σ_max / σ_min`).
+///
+/// # Errors
+/// [`Error::NonFinite`] for a NaN entry, [`Error::RankDeficient`] if the SVD fails.
+pub fn map_conditioning(C: MatRef<'_, f64>) -> Result<MapConditioning> {
+    check_mat("functional map", C)?;
+    let s = C.singular_values().map_err(|_| Error::RankDeficient {
+        system: "functional map SVD",
+        null_dim: 0,
+        unknowns: C.ncols(),
+        ratio: 0.0,
+    })?;
+    Ok(MapConditioning {
+        sigma_max: s.first().copied().unwrap_or(0.0),
+        sigma_min: s.last().copied().unwrap_or(0.0),
+    })
+}
+
+/// The orthogonal polar factor `U Vᵀ` of `C = U Σ Vᵀ` (k_N × k_M, orthonormal columns or rows).
+fn polar_factor(C: MatRef<'_, f64>) -> Result<Mat<f64>> {
+    let svd = C.thin_svd().map_err(|_| Error::RankDeficient {
+        system: "functional map SVD",
+        null_dim: 0,
+        unknowns: C.ncols(),
+        ratio: 0.0,
+    })?;
+    Ok(svd.U() * svd.V().transpose())
+}
+
+/// Carries a source operator D_M (k_M × k_M) to the target: `Q D_M Qᵀ`, `C D_M C⁺` or
+/// `C D_M Cᵀ` (see [`Conjugation`]), then re-symmetrised `(D + Dᵀ)/2`.
 ///
 /// # Errors
 /// [`Error::DimensionMismatch`] if C has not k_M columns, [`Error::NonFinite`],
-/// [`Error::RankDeficient`] if CᵀC is singular (PseudoInverse).
+/// [`Error::RankDeficient`] if CᵀC is singular (PseudoInverse) or the SVD fails (Polar).
 pub fn conjugate(D_M: MatRef<'_, f64>, C: MatRef<'_, f64>, how: Conjugation) -> Result<Mat<f64>> {
     if C.ncols() != D_M.nrows() || D_M.nrows() != D_M.ncols() {
         return Err(Error::DimensionMismatch {
@@ -455,8 +509,12 @@ pub fn conjugate(D_M: MatRef<'_, f64>, C: MatRef<'_, f64>, how: Conjugation) -> 
     }
     check_mat("source operator", D_M)?;
     check_mat("functional map", C)?;
-    let right: Mat<f64> = match how {
-        Conjugation::Transpose => C.transpose().to_owned(),
+    let D = match how {
+        Conjugation::Transpose => C * D_M * C.transpose(),
+        Conjugation::Polar => {
+            let Q = polar_factor(C)?;
+            &Q * D_M * Q.transpose()
+        }
         Conjugation::PseudoInverse => {
             let CtC = C.transpose() * C;
             let llt = CtC.llt(Side::Lower).map_err(|_| Error::RankDeficient {
@@ -465,10 +523,9 @@ pub fn conjugate(D_M: MatRef<'_, f64>, C: MatRef<'_, f64>, how: Conjugation) -> 
                 unknowns: C.ncols(),
                 ratio: 0.0,
             })?;
-            llt.solve(C.transpose())
+            C * D_M * llt.solve(C.transpose())
         }
     };
-    let D = C * D_M * &right;
     Ok(Mat::from_fn(D.nrows(), D.ncols(), |i, j| 0.5 * (D[(i, j)] + D[(j, i)])))
 }
 
@@ -476,6 +533,6 @@ pub use crate::deform_fmap::{
     DeformationFitConfig, DeformationFitInfo, descriptor_coefficients, fit_with_deformations,
 };
 pub use crate::deform_transfer::{
-    PoseTransfer, PoseTransferOptions, TransferOptions, TransferStep, TruncatedInfo, TruncatedOptions,
-    recover_truncated, transfer, transfer_pose,
+    PoseTransfer, PoseTransferOptions, TargetRecovery, TransferOptions, TransferStep, TruncatedInfo,
+    TruncatedOptions, recover_truncated, transfer, transfer_pose,
 };

@@ -200,13 +200,13 @@ pub fn recover_truncated(
 pub struct TransferOptions {
     /// Number of time steps T the source motion is split into (default 8).
     pub steps: usize,
-    /// How operators are carried by the map (default `C D C⁺`).
+    /// How operators are carried by the map (default: the polar factor of C).
     pub conjugation: Conjugation,
 }
 
 impl Default for TransferOptions {
     fn default() -> Self {
-        TransferOptions { steps: 8, conjugation: Conjugation::PseudoInverse }
+        TransferOptions { steps: 8, conjugation: Conjugation::Polar }
     }
 }
 
@@ -286,25 +286,50 @@ where
     Ok((Y, log))
 }
 
+/// How [`transfer_pose`] recovers each target step from its transported operator.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TargetRecovery {
+    /// `U = Ψ_q α` per coordinate in the first q functions of the target basis (thesis 8.6.2,
+    /// spec §4.4): the 3q basis operators `B_ic = Φ_Nᵀ Δ_{ψ_i e_c} Φ_N` are built at the current
+    /// target geometry and α solves the 3q × 3q Gram system of [`crate::deform::recover_reduced`]
+    /// (`options`; its smoothness weights are the Rayleigh quotients `ψ_iᵀ W ψ_i / ψ_qᵀ W ψ_q` at
+    /// the current geometry). The default.
+    Reduced {
+        /// Field basis size q (≤ the columns of Φ_N).
+        q: usize,
+        /// Regularisation of the Gram solve.
+        options: crate::deform::ReducedOptions,
+    },
+    /// The full 3n field by matrix-free CG ([`recover_truncated`]). Under-determined
+    /// (k(k+1)/2 equations for 3n unknowns): the components the truncated operator does not
+    /// see are set by the smoothness term alone, which on real meshes leaves vertex-scale noise
+    /// (kept for comparison and for small meshes).
+    Field(TruncatedOptions),
+}
+
+impl Default for TargetRecovery {
+    fn default() -> Self {
+        TargetRecovery::Reduced {
+            q: 60,
+            options: crate::deform::ReducedOptions { mu_l2: 1e-2, mu_smooth: 0.0, rank_tol: 1e-10 },
+        }
+    }
+}
+
 /// Options of [`transfer_pose`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PoseTransferOptions {
     /// Time steps T the source motion is split into (default 8).
     pub steps: usize,
-    /// How operators are carried by the map (default `C D C⁺`).
+    /// How operators are carried by the map (default: the polar factor, [`Conjugation::Polar`]).
     pub conjugation: Conjugation,
-    /// Options of the per-step truncated recovery on the target (default: smoothness 1e-4,
-    /// 300 CG iterations, tolerance 1e-10).
-    pub recovery: TruncatedOptions,
+    /// How each target step is recovered (default: reduced basis, q = 60, μ_1 = 10⁻²).
+    pub recovery: TargetRecovery,
 }
 
 impl Default for PoseTransferOptions {
     fn default() -> Self {
-        PoseTransferOptions {
-            steps: 8,
-            conjugation: Conjugation::PseudoInverse,
-            recovery: TruncatedOptions { mu_smooth: 1e-4, max_iterations: 300, tol: 1e-10 },
-        }
+        PoseTransferOptions { steps: 8, conjugation: Conjugation::Polar, recovery: TargetRecovery::default() }
     }
 }
 
@@ -316,23 +341,46 @@ pub struct PoseTransfer {
     pub positions: Vec<[f64; 3]>,
     /// One report per time step.
     pub steps: Vec<TransferStep>,
+    /// Extreme singular values of C (`σ_max / σ_min` is the amplification of
+    /// [`Conjugation::PseudoInverse`]).
+    pub map: crate::deform::MapConditioning,
+}
+
+/// The basis rescaled to be orthonormal for the mass of the unit-area copy of its mesh
+/// (`Φ̃ᵀ (A / area) Φ̃ = I` in the mean): operators `Φ̃ᵀ Δ_U Φ̃` are then comparable between
+/// shapes of different sizes (Δ_U is scale-invariant, `Φᵀ Δ Φ` scales like 1/area).
+fn unit_area_basis(mesh: &opsurf_mesh_io::TriMesh, Phi: MatRef<'_, f64>) -> Mat<f64> {
+    let A = opsurf_fem_operators::mass(mesh, opsurf_fem_operators::MassKind::Galerkin);
+    let area: f64 = opsurf_fem_operators::face_areas(mesh).iter().sum();
+    let APhi = A.as_ref() * Phi;
+    let k = Phi.ncols().max(1);
+    let gamma = (0..Phi.ncols())
+        .map(|j| (0..Phi.nrows()).map(|i| Phi[(i, j)] * APhi[(i, j)]).sum::<f64>())
+        .sum::<f64>()
+        / k as f64;
+    let s = if gamma > 0.0 && area > 0.0 { (area / gamma).sqrt() } else { 1.0 };
+    Mat::from_fn(Phi.nrows(), Phi.ncols(), |i, j| s * Phi[(i, j)])
 }
 
 /// Deformation transfer of a pose (spec §4.6) without pointwise correspondence: the source
 /// motion `U = X' − X` (same connectivity) is split into T steps; step s has the source
 /// operator `D_M^s = Φ_Mᵀ Δ_{U/T}(X_{s+½}) Φ_M` (the infinitesimal shape difference at the
 /// midpoint geometry of the step, projected on the rest basis), carried to the target by
-/// `C = C_MN` (k_N × k_M), and recovered as a full field on the current target geometry by
-/// [`recover_truncated`] (smoothness on its current stiffness). `Phi_M` (n_M × k_M) and `Phi_N`
-/// (n_N × k_N) are the rest bases C is expressed in.
+/// `C = C_MN` (k_N × k_M, [`conjugate`]), and recovered on the current target geometry
+/// ([`TargetRecovery`]). `Phi_M` (n_M × k_M) and `Phi_N` (n_N × k_N) are the rest bases C is
+/// expressed in; both are rescaled internally to be orthonormal for the unit-area masses, so
+/// that the operators of shapes of different sizes are compared at the same scale (C itself is
+/// used as given; [`Conjugation::Polar`] and [`Conjugation::PseudoInverse`] do not depend on
+/// its scale).
 ///
 /// `on_step(s, report)` is called after every step.
 ///
 /// # Errors
 /// [`Error::DimensionMismatch`] when the source pose does not share the source connectivity or
-/// a basis does not fit C or its mesh; [`Error::Deformation`] for a step geometry with a
-/// collapsed face; the errors of [`conjugate`] and [`recover_truncated`].
-#[allow(clippy::too_many_arguments)]
+/// a basis does not fit C or its mesh, or q exceeds the target basis;
+/// [`Error::Deformation`] for a step geometry with a collapsed face; the errors of
+/// [`conjugate`], [`crate::deform::recover_reduced`] and [`recover_truncated`].
+#[allow(clippy::too_many_arguments, clippy::too_many_lines)]
 pub fn transfer_pose(
     source_rest: &opsurf_mesh_io::TriMesh,
     source_pose: &opsurf_mesh_io::TriMesh,
@@ -343,8 +391,8 @@ pub fn transfer_pose(
     options: &PoseTransferOptions,
     mut on_step: impl FnMut(usize, &TransferStep),
 ) -> Result<PoseTransfer> {
-    use opsurf_shape_diff::Deformable;
     use opsurf_shape_diff::deform::project;
+    use opsurf_shape_diff::{BasisOperators, Deformable};
     if source_pose.faces() != source_rest.faces() {
         return Err(Error::DimensionMismatch {
             what: "source pose faces (the connectivity of the source rest shape)",
@@ -366,6 +414,18 @@ pub fn transfer_pose(
             got: Phi_N.ncols(),
         });
     }
+    if let TargetRecovery::Reduced { q, .. } = options.recovery
+        && (q == 0 || q > Phi_N.ncols())
+    {
+        return Err(Error::DimensionMismatch {
+            what: "field basis size q (1 ..= columns of the target basis)",
+            expected: Phi_N.ncols(),
+            got: q,
+        });
+    }
+    let map = crate::deform::map_conditioning(C)?;
+    let Phi_M = unit_area_basis(source_rest, Phi_M);
+    let Phi_N = unit_area_basis(target_rest, Phi_N);
     let X = source_rest.positions();
     let Xp = source_pose.positions();
     let T = options.steps.max(1) as f64;
@@ -379,23 +439,44 @@ pub fn transfer_pose(
             let mid: Vec<[f64; 3]> =
                 X.iter().zip(Xp).map(|(a, b)| [0, 1, 2].map(|d| a[d] + t * (b[d] - a[d]))).collect();
             let shape = Deformable::new(mid, faces_M.to_vec())?;
-            Ok(project(&shape.infinitesimal(&U_step)?, Phi_M)?)
+            Ok(project(&shape.infinitesimal(&U_step)?, Phi_M.as_ref())?)
         },
         |Y, D_N| {
             let shape = Deformable::new(Y.to_vec(), faces_N.to_vec())?;
             let W = shape.stiffness();
-            let (U, info) = recover_truncated(
-                shape.linear_map().as_ref(),
-                W.symbolic(),
-                Phi_N,
-                D_N,
-                Some(W.as_ref()),
-                &options.recovery,
-            )?;
-            Ok((U, info.relative_residual))
+            match options.recovery {
+                TargetRecovery::Field(ref opts) => {
+                    let (U, info) = recover_truncated(
+                        shape.linear_map().as_ref(),
+                        W.symbolic(),
+                        Phi_N.as_ref(),
+                        D_N,
+                        Some(W.as_ref()),
+                        opts,
+                    )?;
+                    Ok((U, info.relative_residual))
+                }
+                TargetRecovery::Reduced { q, options: ref opts } => {
+                    let Psi = Phi_N.subcols(0, q);
+                    let ops = BasisOperators::new(&shape, Phi_N.as_ref(), Psi)?;
+                    let lambda: Vec<f64> = if opts.mu_smooth > 0.0 {
+                        let WPsi = W.as_ref() * Psi;
+                        let r: Vec<f64> = (0..q)
+                            .map(|i| (0..Psi.nrows()).map(|v| Psi[(v, i)] * WPsi[(v, i)]).sum::<f64>())
+                            .collect();
+                        let top = r.iter().copied().fold(0.0, f64::max).max(f64::MIN_POSITIVE);
+                        r.iter().map(|x| x / top).collect()
+                    } else {
+                        Vec::new()
+                    };
+                    let rec = crate::deform::recover_reduced(ops.all(), D_N, &lambda, opts)?;
+                    let U = crate::deform::synthesize_field(Psi, rec.alpha.as_ref())?;
+                    Ok((U, rec.relative_residual))
+                }
+            }
         },
         |s, step| on_step(s, step),
         &TransferOptions { steps: options.steps, conjugation: options.conjugation },
     )?;
-    Ok(PoseTransfer { positions: Y, steps })
+    Ok(PoseTransfer { positions: Y, steps, map })
 }

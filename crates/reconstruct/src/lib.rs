@@ -77,9 +77,12 @@
 //! **Deformations** ([`deform`], thesis ch. 8, spec §4.5–4.6): recovery of a displacement field
 //! U from its infinitesimal shape difference, in a per-coordinate basis (`U = Ψα`, a 3q × 3q
 //! Gram system) or in the full basis (iterated Tikhonov on `LᵀL`, minimum-norm, so modulo rigid
-//! motions), rigid-motion removal, transport of operators by a functional map (`C D_M C⁺`),
-//! stepped deformation transfer of a pose (`deform::transfer_pose`, operators built with
-//! `opsurf_shape_diff::Deformable`), and functional-map inference with deformation
+//! motions), rigid-motion removal, transport of operators by a functional map (`Q D_M Qᵀ` with
+//! the orthogonal polar factor Q of C by default, or `C D_M C⁺`, `C D_M Cᵀ`), stepped
+//! deformation transfer of a pose (`deform::transfer_pose`, operators built with
+//! `opsurf_shape_diff::Deformable`; each target step recovered in q eigenfunctions per
+//! coordinate: the full-field recovery from a k × k operator is under-determined and returned
+//! vertex-scale noise on real meshes), and functional-map inference with deformation
 //! commutativity terms added to the fmap energy (`deform::fit_with_deformations`, §4.7).
 //!
 //! # Current limitations

@@ -331,6 +331,21 @@ fn default_transfer_through_the_identity_map_reproduces_the_source_pose_and_is_s
     );
     assert!(err < 0.25 * rest, "transferred {err} vs rest {rest}");
     assert!(change < 0.05 * rest, "perturbation changed the result by {change} (rest {rest})");
+    // A map that only damps the coefficients (C = diag(σ), σ from 1 to 10⁻², as the high
+    // frequencies of a map between non-isometric shapes are damped) has the polar factor I: the
+    // default transfer is the self-transfer, while C D C⁺ distorts the operator by σ_a / σ_b.
+    let damped =
+        Mat::from_fn(k, k, |i, j| if i == j { 10f64.powf(-2.0 * i as f64 / (k - 1) as f64) } else { 0.0 });
+    let out_d =
+        transfer_pose(&mesh, &pose, &mesh, b.Phi(), b.Phi(), damped.as_ref(), &options, |_, _| {}).unwrap();
+    let same = opsurf_reconstruct::procrustes(&out_d.positions, &out.positions).unwrap().rms / area.sqrt();
+    assert!(same < 1e-9, "polar transfer through diag(σ) differs from the self-transfer by {same}");
+    let pinv = PoseTransferOptions { conjugation: Conjugation::PseudoInverse, ..options };
+    let out_pinv =
+        transfer_pose(&mesh, &pose, &mesh, b.Phi(), b.Phi(), damped.as_ref(), &pinv, |_, _| {}).unwrap();
+    let err_pinv = nrms(&out_pinv.positions);
+    eprintln!("through diag(σ): polar {:.4}, pseudo-inverse {err_pinv:.4}", nrms(&out_d.positions));
+    assert!(err_pinv > 2.0 * err, "pseudo-inverse {err_pinv} vs polar {err}");
     // q above the basis is an error.
     let bad = PoseTransferOptions {
         recovery: TargetRecovery::Reduced { q: k + 1, options: ReducedOptions::default() },

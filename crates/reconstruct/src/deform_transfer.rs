@@ -224,8 +224,8 @@ pub struct TransferStep {
 
 /// Stepped deformation transfer (spec §4.6): for s = 0..T, the source step operator
 /// `D_M^s = source(s)` (k_M × k_M, e.g. `Φ_Mᵀ Δ_{U/T}(X_{s+½}) Φ_M`) is carried to the target
-/// (`C D_M^s C⁺`), the target step `U_N^s = recover(Y_s, D_N^s)` is recovered at the current
-/// target geometry `Y_s`, and `Y_{s+1} = Y_s + U_N^s`. Returns the final target positions.
+/// ([`conjugate`], by default `Q D_M^s Qᵀ`), the target step `U_N^s = recover(Y_s, D_N^s)`
+/// is recovered at the current target geometry `Y_s`, and `Y_{s+1} = Y_s + U_N^s`. Returns the final target positions.
 ///
 /// `on_step` is called after every step (progress reporting).
 ///

@@ -9,13 +9,15 @@
 //!   michael11 → michael12, horse-gallop frames; ground truth = identity): from the ground truth
 //!   moved on the target by a random smooth flow, towards the ground-truth functional map and
 //!   towards the functional map of the matching pipeline (`opsurf match`'s `match_shapes`, fast
-//!   ZoomOut on 500 samples), truncated to `k_M × k_N`; geodesic error, Euclidean continuity
-//!   and triangle flips before and after.
+//!   ZoomOut on 500 samples), truncated to `k_M × k_N`, without and with the flip guard
+//!   ([`FlipGuard::Count`]); geodesic error, Euclidean continuity and triangle flips before and
+//!   after.
 //! * **Remeshed pairs** (§6.7b): TOSCA remeshed 5k cat pairs (independent connectivity,
 //!   `.vts` ground truth) with the same `C*` (the pipeline's fitted map, WKS + Laplacian
 //!   commutativity): its nearest-neighbour conversion, ICP, ZoomOut, and the flow from a
-//!   continuous initial map built from ZoomOut (its precise projection, smoothed by projected
-//!   Laplacian steps, [`opsurf_vector_flow::smooth_map`]); geodesic error (precise maps:
+//!   continuous initial map built from ZoomOut (its precise projection, smoothed by 10 or 40
+//!   projected Laplacian steps, [`opsurf_vector_flow::smooth_map`]; the flow from the 40-step
+//!   start runs with the flip guard, [`FlipGuard::Count`]); geodesic error (precise maps:
 //!   barycentric interpolation of the distance fields) and continuity (Euclidean on the
 //!   continuous maps; geodesic with heat-method distances, approximate at the scale of an edge,
 //!   on the vertex maps and the vertex rounding).
@@ -38,9 +40,9 @@ use opsurf_mesh_io::TriMesh;
 use opsurf_spectral::geodesic::HeatOptions;
 use opsurf_spectral::{Basis, EigsOptions, laplacian_basis};
 use opsurf_vector_flow::{
-    AdvectConfig, FieldBasis, FieldBasisConfig, FieldKinds, FlowConfig, FlowInfo, FlowMesh, SmoothConfig,
-    SurfaceMap, advect_map, map_quality, optimize_flow, smooth_map, smooth_random_coefficients,
-    surface_map_fmap,
+    AdvectConfig, FieldBasis, FieldBasisConfig, FieldKinds, FlipGuard, FlowConfig, FlowInfo, FlowMesh,
+    SmoothConfig, SurfaceMap, advect_map, map_quality, optimize_flow_guarded, smooth_map,
+    smooth_random_coefficients, surface_map_fmap,
 };
 use opsurf_viz::{
     Axis, Camera, Coloring, Colormap, Image, RenderOptions, Rgb, Scene, position_colors, scalar_colors,
@@ -269,6 +271,8 @@ fn pulled_back_colors(map: &SurfaceMap, target: &Shape) -> Vec<Rgb> {
     colors
 }
 
+/// The flow without the flip guard (as the experiments of sessions 3–5 ran it).
+#[allow(clippy::too_many_arguments)]
 fn run_flow(
     name: &str,
     source: &Shape,
@@ -278,11 +282,34 @@ fn run_flow(
     init: &SurfaceMap,
     iterations: usize,
 ) -> Result<(SurfaceMap, FlowInfo, f64)> {
+    run_flow_guarded(name, source, target, fields, C_star, init, iterations, FlipGuard::Off)
+}
+
+/// The flow with a flip guard ([`FlipGuard::Off`]: none) on the source's faces.
+#[allow(clippy::too_many_arguments)]
+fn run_flow_guarded(
+    name: &str,
+    source: &Shape,
+    target: &Shape,
+    fields: &FieldBasis,
+    C_star: &FunctionalMap,
+    init: &SurfaceMap,
+    iterations: usize,
+    flip_guard: FlipGuard,
+) -> Result<(SurfaceMap, FlowInfo, f64)> {
     let start = Instant::now();
-    let config = FlowConfig { max_iterations: iterations, ..FlowConfig::default() };
-    let (out, info) =
-        optimize_flow(&target.mesh, fields, &source.basis()?, &target.basis()?, C_star, init, &config)
-            .with_context(|| format!("flow {name}"))?;
+    let config = FlowConfig { max_iterations: iterations, flip_guard, ..FlowConfig::default() };
+    let (out, info) = optimize_flow_guarded(
+        &target.mesh,
+        fields,
+        &source.basis()?,
+        &target.basis()?,
+        C_star,
+        init,
+        source.tri.faces(),
+        &config,
+    )
+    .with_context(|| format!("flow {name}"))?;
     Ok((out, info, start.elapsed().as_secs_f64()))
 }
 
@@ -352,6 +379,21 @@ fn symmetry_blending(
         sizes.iterations,
     )?;
     rows.push(row("flow ∇+J∇ from perturbed symmetry", &from_sym_both)?.flow(&info, secs));
+    // Diagnosis: from the exact symmetry (is it a fixed point of the blended energy?), and
+    // from the perturbed symmetry towards C_sym itself (does the flow converge when C* is the
+    // symmetry's own map?).
+    let (from_exact, info, secs) =
+        run_flow("from the exact symmetry", &shape, &shape, &both, &C_star, &sym_map, sizes.iterations)?;
+    rows.push(row("flow ∇+J∇ from the exact symmetry", &from_exact)?.flow(&info, secs));
+    let (to_sym, info, secs) =
+        run_flow("towards C_sym", &shape, &shape, &both, &C_sym, &perturbed, sizes.iterations)?;
+    let mut r = row("flow ∇+J∇ from perturbed symmetry towards C_sym", &to_sym)?.flow(&info, secs);
+    let e_sym = |m: &SurfaceMap| -> Result<f64> {
+        let C = surface_map_fmap(m, &shape.mesh, &b, &b, sizes.k_M, sizes.k_N)?;
+        Ok((C.C_12() - C_sym.C_12()).norm_l2().powi(2))
+    };
+    (r.energy_before, r.energy_after) = (e_sym(&perturbed)?, e_sym(&to_sym)?);
+    rows.push(r);
     if figures {
         let up = Axis::Z;
         let panels = [
@@ -442,6 +484,19 @@ fn map_improvement(
     let (out_gt_rot, info, secs) =
         run_flow(pair.name, &source, &target, &rotated, &C_gt, &start, sizes.iterations)?;
     rows.push(row("flow J∇ towards C_gt", &out_gt_rot)?.flow(&info, secs));
+    for (fields, kind) in [(&both, "∇+J∇"), (&rotated, "J∇")] {
+        let (out, info, secs) = run_flow_guarded(
+            pair.name,
+            &source,
+            &target,
+            fields,
+            &C_gt,
+            &start,
+            sizes.iterations,
+            FlipGuard::Count,
+        )?;
+        rows.push(row(&format!("flow {kind} towards C_gt, flip guard"), &out)?.flow(&info, secs));
+    }
     let mut out_match = None;
     if let Some((C, T, seconds)) = &matched {
         let nn = SurfaceMap::from_vertices(T.T_21(), &target.mesh)?;
@@ -455,6 +510,17 @@ fn map_improvement(
         let (out_rot, info, secs) =
             run_flow(pair.name, &source, &target, &rotated, &C_star, &start, sizes.iterations)?;
         rows.push(row("flow J∇ towards C_match", &out_rot)?.flow(&info, secs));
+        let (out_g, info, secs) = run_flow_guarded(
+            pair.name,
+            &source,
+            &target,
+            &rotated,
+            &C_star,
+            &start,
+            sizes.iterations,
+            FlipGuard::Count,
+        )?;
+        rows.push(row("flow J∇ towards C_match, flip guard", &out_g)?.flow(&info, secs));
         out_match = Some(out_rot);
     }
     if figures {
@@ -583,16 +649,52 @@ fn remeshed_comparison(
         surface_row(&format!("flow towards C_zoomout ({}×{})", sizes.k_M, sizes.k_N), &out_zo)?
             .flow(&info, secs),
     );
+    let (out_zo_g, info, secs) = run_flow_guarded(
+        &experiment,
+        &source,
+        &target,
+        &both,
+        &C_zo_t,
+        &init,
+        sizes.iterations,
+        FlipGuard::Count,
+    )?;
+    rows.push(
+        surface_row(&format!("flow towards C_zoomout ({}×{}), flip guard", sizes.k_M, sizes.k_N), &out_zo_g)?
+            .flow(&info, secs),
+    );
+    // A smoother start: 40 smoothing steps instead of 10.
+    let t = Instant::now();
+    let smooth40 = SmoothConfig { iterations: 40, ..SmoothConfig::default() };
+    let init40 = smooth_map(&projected, source.tri.faces(), &target.mesh, &smooth40)?;
+    let mut row = surface_row("ZoomOut precise + 40 smoothing steps", &init40)?;
+    row.seconds = t.elapsed().as_secs_f64();
+    rows.push(row);
+    let (out40, info, secs) = run_flow_guarded(
+        &experiment,
+        &source,
+        &target,
+        &both,
+        &C_zo_t,
+        &init40,
+        sizes.iterations,
+        FlipGuard::Count,
+    )?;
+    rows.push(
+        surface_row("flow towards C_zoomout from the 40-step start, flip guard", &out40)?.flow(&info, secs),
+    );
     if figures {
         let up = Axis::Z;
         let nn = SurfaceMap::from_vertices(r.T_21_fit.T_21(), &target.mesh)?;
         let zo_map = SurfaceMap::from_vertices(T_zo.T_21(), &target.mesh)?;
+        let icp_map = SurfaceMap::from_vertices(T_icp.T_21(), &target.mesh)?;
         let panels = [
             render_colors(&target.tri, &position_colors_boxed(&target), &format!("target {to}"), up)?,
             render_colors(&source.tri, &pulled_back_colors(&nn, &target), "NN of C*", up)?,
+            render_colors(&source.tri, &pulled_back_colors(&icp_map, &target), "ICP", up)?,
             render_colors(&source.tri, &pulled_back_colors(&zo_map, &target), "ZoomOut", up)?,
-            render_colors(&source.tri, &pulled_back_colors(&init, &target), "flow init", up)?,
-            render_colors(&source.tri, &pulled_back_colors(&out_zo, &target), "flow", up)?,
+            render_colors(&source.tri, &pulled_back_colors(&init40, &target), "flow init (40 sm.)", up)?,
+            render_colors(&source.tri, &pulled_back_colors(&out40, &target), "flow (guard)", up)?,
         ];
         save_panels(&panels, &format!("remeshed_{from}_{to}.png"))?;
     }
@@ -718,6 +820,27 @@ pub(crate) fn flow_checks(shared: &Path, checks: &mut Vec<Check>) {
     match map_improvement(&pair, &sizes, 0.05, false, false) {
         Ok(rows) => {
             let (before, after) = (&rows[0], &rows[2]);
+            let find = |m: &str| rows.iter().find(|r| r.method == m);
+            if let Some(guarded) = find("flow J∇ towards C_gt, flip guard") {
+                checks.push(Check::measured(
+                    "flow cat0→cat1 with flip guard: flipped triangles after − before",
+                    guarded.flipped as f64 - before.flipped as f64,
+                    // The guard never accepts a step that increases the count.
+                    0.0,
+                    format!(
+                        "flipped {} → {}; error {:.4} → {:.4}",
+                        before.flipped, guarded.flipped, before.error, guarded.error
+                    ),
+                ));
+                checks.push(Check::measured(
+                    "flow cat0→cat1 with flip guard: geodesic error after / before",
+                    guarded.error / before.error,
+                    0.8,
+                    format!("{:.4} → {:.4}", before.error, guarded.error),
+                ));
+            } else {
+                checks.push(Check::failed("flow cat0→cat1 flip guard", &anyhow::anyhow!("row missing")));
+            }
             checks.push(Check::measured(
                 "flow cat0→cat1: geodesic error after / before",
                 after.error / before.error,

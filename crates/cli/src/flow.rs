@@ -15,7 +15,7 @@ use opsurf_fem_operators::{MassKind, mass};
 use opsurf_fmap::{FunctionalMap, ShapeBasis};
 use opsurf_spectral::{EigsOptions, laplacian_basis};
 use opsurf_vector_flow::{
-    FieldBasis, FieldBasisConfig, FlowConfig, FlowMesh, StepModel, SurfaceMap, map_quality,
+    FieldBasis, FieldBasisConfig, FlipGuard, FlowConfig, FlowMesh, StepModel, SurfaceMap, map_quality,
     optimize_flow_with_progress,
 };
 use serde::Serialize;
@@ -51,6 +51,10 @@ pub(crate) struct FlowArgs {
     /// Inner Gauss–Newton steps on the exact exponential model (0: linear model).
     #[arg(long, default_value_t = 0)]
     exp_steps: usize,
+    /// Flip guard of the step control: `count` (a step may not increase the number of flipped
+    /// image triangles), `faces` (a step may flip no new triangle) or `off`.
+    #[arg(long, default_value = "count")]
+    flip_guard: String,
     /// Output directory.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
@@ -65,6 +69,8 @@ struct IterationRecord {
     field_norm: f64,
     crossings: u64,
     sinks: usize,
+    flipped: Option<usize>,
+    refused_by_guard: usize,
     seconds: f64,
 }
 
@@ -78,6 +84,8 @@ struct Report {
     initial_energy: f64,
     final_energy: f64,
     stop: String,
+    flip_guard: String,
+    initial_flipped_faces: Option<usize>,
     flipped_faces: usize,
     continuity: f64,
     iterations: Vec<IterationRecord>,
@@ -136,6 +144,12 @@ pub(crate) fn run(args: &FlowArgs, quiet: bool) -> Result<()> {
     if args.fields == 0 {
         bail!("--fields must be at least 1");
     }
+    let flip_guard = match args.flip_guard.as_str() {
+        "count" => FlipGuard::Count,
+        "faces" => FlipGuard::Faces,
+        "off" => FlipGuard::Off,
+        other => bail!("--flip-guard must be count, faces or off (got {other:?})"),
+    };
     let spinner = Spinner::new(quiet, format!("bases: k_M = {k_M}, k_N = {k_N}"));
     let options = EigsOptions::default();
     let (basis_M, _) = laplacian_basis(&source, k_M, MassKind::Lumped, &options).context("source basis")?;
@@ -193,12 +207,21 @@ pub(crate) fn run(args: &FlowArgs, quiet: bool) -> Result<()> {
         } else {
             StepModel::Linear
         },
+        flip_guard,
         ..FlowConfig::default()
     };
     let handle = spinner.handle();
     let mut count = 0;
-    let (map, info) =
-        optimize_flow_with_progress(&mesh, &fields, &bM, &bN, &C_star, &init, &flow, &mut |it| {
+    let (map, info) = optimize_flow_with_progress(
+        &mesh,
+        &fields,
+        &bM,
+        &bN,
+        &C_star,
+        &init,
+        Some(source.faces()),
+        &flow,
+        &mut |it| {
             count += 1;
             if let Some(h) = &handle {
                 h.set_message(format!(
@@ -206,7 +229,8 @@ pub(crate) fn run(args: &FlowArgs, quiet: bool) -> Result<()> {
                     args.iterations, it.energy_before, it.energy, it.tau
                 ));
             }
-        })?;
+        },
+    )?;
     spinner.finish();
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let mut text = String::new();
@@ -231,6 +255,8 @@ pub(crate) fn run(args: &FlowArgs, quiet: bool) -> Result<()> {
         initial_energy: info.initial_energy,
         final_energy: info.final_energy,
         stop: format!("{:?}", info.stop),
+        flip_guard: args.flip_guard.clone(),
+        initial_flipped_faces: info.initial_flipped,
         flipped_faces: q.flipped_faces,
         continuity: q.continuity,
         iterations: info
@@ -244,6 +270,8 @@ pub(crate) fn run(args: &FlowArgs, quiet: bool) -> Result<()> {
                 field_norm: it.field_norm,
                 crossings: it.advection.total_crossings,
                 sinks: it.advection.n_sink,
+                flipped: it.flipped,
+                refused_by_guard: it.refused_by_guard,
                 seconds: it.seconds,
             })
             .collect(),

@@ -45,6 +45,11 @@ fn flow_writes_maps_and_energies() {
     assert!(bary.lines().all(|l| l.split_whitespace().count() == 4));
     let info = std::fs::read_to_string(res.join("info.json")).expect("info");
     assert!(info.contains("\"final_energy\"") && info.contains("\"flipped_faces\": 0"), "{info}");
+    // The flip guard is on by default and reports the flipped count per iteration.
+    assert!(
+        info.contains("\"flip_guard\": \"count\"") && info.contains("\"initial_flipped_faces\": 0"),
+        "{info}"
+    );
 }
 
 #[test]
@@ -86,4 +91,17 @@ fn flow_rejects_bad_inputs() {
         s(&dir.join("o")),
     ]);
     assert!(stderr(&out).contains("--fields must be at least 1"), "{}", stderr(&out));
+    let out = opsurf(&[
+        "flow",
+        s(&mesh),
+        s(&mesh),
+        "--fmap",
+        s(&fmap),
+        "--flip-guard",
+        "sometimes",
+        "--out",
+        s(&dir.join("o")),
+    ]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--flip-guard must be count, faces or off"), "{}", stderr(&out));
 }

@@ -15,6 +15,18 @@
 //! 3. the image points are advected exactly along `V = Σ v_m B_m` for time τ = 1, ½, ¼, …
 //!    (at most `max_halvings` halvings) until the true energy `‖C_{ψ∘T_n} − C*‖²` decreases.
 //!
+//! **Flip guard** ([`FlipGuard`], with the source connectivity: [`optimize_flow_guarded`]). The
+//! image triangles `(T(x_i), T(x_j), T(x_k))` of a map flowed by exact advection invert where
+//! the flow moves neighbouring images relative to each other by about a triangle's size; their
+//! number grows with the advection time (on TOSCA hires cat1, a divergence-free perturbation
+//! of the identity flips 44, 125, 351, 732 triangles at τ = 0.05, 0.25, 1, 2; the map itself
+//! 21), and neither the advection rules nor the step size are the cause (see the crate docs).
+//! The guard makes the step control see it: a trial step is accepted only if, besides lowering
+//! the energy, it does not increase the number of flipped image triangles ([`FlipGuard::Count`],
+//! the default) or flips no triangle that was not flipped ([`FlipGuard::Faces`]); otherwise τ is
+//! halved (a shorter advection moves the images less). The price is a stop with
+//! [`StopReason::NoDecrease`] when no halving passes.
+//!
 //! Stopping rules: the relative decrease of an accepted step is below `rel_tol`
 //! ([`StopReason::Converged`]), no step size decreases the energy ([`StopReason::NoDecrease`]),
 //! or `max_iterations` ([`StopReason::MaxIterations`]).
@@ -24,6 +36,7 @@ use crate::basis::FieldBasis;
 use crate::error::{Error, Result, size2};
 use crate::expm::{expm, expm_frechet_many};
 use crate::mesh::{FlowMesh, SurfaceMap};
+use crate::quality::{FaceOrientation, face_orientations};
 use faer::linalg::solvers::Solve;
 use faer::{Accum, Mat, MatRef, Par, Side};
 use opsurf_fmap::{FunctionalMap, ShapeBasis};
@@ -58,6 +71,24 @@ pub struct FlowConfig {
     pub model: StepModel,
     /// Advection options.
     pub advect: AdvectConfig,
+    /// Orientation control of the trial steps (default [`FlipGuard::Count`]); applied by
+    /// [`optimize_flow_guarded`] (which knows the source faces), ignored by [`optimize_flow`].
+    pub flip_guard: FlipGuard,
+}
+
+/// Orientation control of a trial step (module docs): which steps the flip test of
+/// [`crate::map_quality`] lets through.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum FlipGuard {
+    /// Any step that lowers the energy.
+    Off,
+    /// Steps that do not increase the number of flipped image triangles (default).
+    #[default]
+    Count,
+    /// Steps that flip no image triangle that was not flipped before (the set of flipped
+    /// triangles can only shrink).
+    Faces,
 }
 
 impl Default for FlowConfig {
@@ -69,6 +100,7 @@ impl Default for FlowConfig {
             max_halvings: 5,
             model: StepModel::Linear,
             advect: AdvectConfig::default(),
+            flip_guard: FlipGuard::Count,
         }
     }
 }
@@ -79,7 +111,7 @@ impl Default for FlowConfig {
 pub enum StopReason {
     /// The relative decrease fell below `rel_tol`.
     Converged,
-    /// No step size decreased the true energy.
+    /// No step size decreased the true energy (within the flip guard, when active).
     NoDecrease,
     /// `max_iterations` were done.
     MaxIterations,
@@ -104,6 +136,10 @@ pub struct FlowIteration {
     pub accepted: bool,
     /// The advection of the accepted step (default when rejected).
     pub advection: AdvectInfo,
+    /// Flipped image triangles after the iteration (`None` without the source faces).
+    pub flipped: Option<usize>,
+    /// Trial steps that lowered the energy but were refused by the flip guard.
+    pub refused_by_guard: usize,
     /// Wall time of the iteration in seconds.
     pub seconds: f64,
 }
@@ -117,6 +153,8 @@ pub struct FlowInfo {
     pub final_energy: f64,
     /// Every iteration, in order.
     pub iterations: Vec<FlowIteration>,
+    /// Flipped image triangles of the initial map (`None` without the source faces).
+    pub initial_flipped: Option<usize>,
     /// Why it stopped.
     pub stop: StopReason,
 }
@@ -327,13 +365,53 @@ pub fn optimize_flow(
     init: &SurfaceMap,
     config: &FlowConfig,
 ) -> Result<(SurfaceMap, FlowInfo)> {
-    optimize_flow_with_progress(target, fields, source_basis, target_basis, C_star, init, config, &mut |_| {})
+    optimize_flow_with_progress(
+        target,
+        fields,
+        source_basis,
+        target_basis,
+        C_star,
+        init,
+        None,
+        config,
+        &mut |_| {},
+    )
 }
 
-/// [`optimize_flow`] calling `progress` after every iteration.
+/// [`optimize_flow`] with the flip guard ([`FlowConfig::flip_guard`]): `source_faces` are the
+/// faces of the source M (indices into the map's points), whose image triangles are tested.
 ///
 /// # Errors
-/// As [`optimize_flow`].
+/// As [`optimize_flow`]; [`Error::SizeMismatch`] when a face refers to a vertex the map lacks.
+#[allow(clippy::too_many_arguments)]
+pub fn optimize_flow_guarded(
+    target: &FlowMesh,
+    fields: &FieldBasis,
+    source_basis: &ShapeBasis<'_>,
+    target_basis: &ShapeBasis<'_>,
+    C_star: &FunctionalMap,
+    init: &SurfaceMap,
+    source_faces: &[[u32; 3]],
+    config: &FlowConfig,
+) -> Result<(SurfaceMap, FlowInfo)> {
+    optimize_flow_with_progress(
+        target,
+        fields,
+        source_basis,
+        target_basis,
+        C_star,
+        init,
+        Some(source_faces),
+        config,
+        &mut |_| {},
+    )
+}
+
+/// [`optimize_flow`] (`source_faces = None`) or [`optimize_flow_guarded`] (`Some`) calling
+/// `progress` after every iteration.
+///
+/// # Errors
+/// As [`optimize_flow_guarded`].
 #[allow(clippy::too_many_arguments)]
 pub fn optimize_flow_with_progress(
     target: &FlowMesh,
@@ -342,6 +420,7 @@ pub fn optimize_flow_with_progress(
     target_basis: &ShapeBasis<'_>,
     C_star: &FunctionalMap,
     init: &SurfaceMap,
+    source_faces: Option<&[[u32; 3]]>,
     config: &FlowConfig,
     progress: &mut dyn FnMut(&FlowIteration),
 ) -> Result<(SurfaceMap, FlowInfo)> {
@@ -376,8 +455,23 @@ pub fn optimize_flow_with_progress(
         let e = sq_dist(C.as_ref(), Cs);
         Ok((C, e))
     };
+    let guard = match source_faces {
+        Some(faces) if config.flip_guard != FlipGuard::Off => Some(faces),
+        _ => None,
+    };
+    let flipped_of = |map: &SurfaceMap| -> Result<Option<Vec<bool>>> {
+        source_faces
+            .map(|faces| {
+                face_orientations(faces, target, map)
+                    .map(|o| o.into_iter().map(|x| x == FaceOrientation::Flipped).collect())
+            })
+            .transpose()
+    };
     let mut map = init.clone();
     let (mut C_n, mut energy) = eval(&map)?;
+    let mut flipped = flipped_of(&map)?;
+    let count = |f: &Option<Vec<bool>>| f.as_ref().map(|f| f.iter().filter(|&&x| x).count());
+    let initial_flipped = count(&flipped);
     let initial_energy = energy;
     let mut iterations = Vec::new();
     let mut stop = StopReason::MaxIterations;
@@ -388,17 +482,30 @@ pub fn optimize_flow_with_progress(
         let field_norm = step.v.iter().map(|x| x * x).sum::<f64>().sqrt();
         let mut tau = 1.0;
         let mut accepted = None;
+        let mut refused_by_guard = 0;
         for halvings in 0..=config.max_halvings {
             let (moved, info) = advect_map(target, &field, &map, tau, &config.advect)?;
             let (C_new, e_new) = eval(&moved)?;
             if e_new < energy {
-                accepted = Some((moved, info, C_new, e_new, halvings));
-                break;
+                let f_new = flipped_of(&moved)?;
+                let allowed = match (guard, &flipped, &f_new) {
+                    (Some(_), Some(old), Some(new)) => match config.flip_guard {
+                        FlipGuard::Count => count(&f_new) <= count(&flipped),
+                        FlipGuard::Faces => old.iter().zip(new).all(|(&o, &n)| o || !n),
+                        FlipGuard::Off => true,
+                    },
+                    _ => true,
+                };
+                if allowed {
+                    accepted = Some((moved, info, C_new, e_new, halvings, f_new));
+                    break;
+                }
+                refused_by_guard += 1;
             }
             tau *= 0.5;
         }
         match accepted {
-            Some((moved, info, C_new, e_new, halvings)) => {
+            Some((moved, info, C_new, e_new, halvings, f_new)) => {
                 let it = FlowIteration {
                     energy_before: energy,
                     energy: e_new,
@@ -408,6 +515,8 @@ pub fn optimize_flow_with_progress(
                     field_norm,
                     accepted: true,
                     advection: info,
+                    flipped: count(&f_new),
+                    refused_by_guard,
                     seconds: start.elapsed().as_secs_f64(),
                 };
                 progress(&it);
@@ -416,6 +525,7 @@ pub fn optimize_flow_with_progress(
                 map = moved;
                 C_n = C_new;
                 energy = e_new;
+                flipped = f_new;
                 if rel < config.rel_tol {
                     stop = StopReason::Converged;
                     break;
@@ -431,6 +541,8 @@ pub fn optimize_flow_with_progress(
                     field_norm,
                     accepted: false,
                     advection: AdvectInfo::default(),
+                    flipped: count(&flipped),
+                    refused_by_guard,
                     seconds: start.elapsed().as_secs_f64(),
                 };
                 progress(&it);
@@ -440,7 +552,7 @@ pub fn optimize_flow_with_progress(
             }
         }
     }
-    Ok((map, FlowInfo { initial_energy, final_energy: energy, iterations, stop }))
+    Ok((map, FlowInfo { initial_energy, final_energy: energy, iterations, initial_flipped, stop }))
 }
 
 /// Deterministic pseudo-random field coefficients with a smooth spectrum:

@@ -79,12 +79,24 @@
 //!   rotated gradients only ([`FieldKinds::RotatedGradients`], area-preserving flows) and a
 //!   rectangular `C*` (k_M > k_N) to limit this.
 //! * Triangle flips (measured on TOSCA hires cat0 → cat1 and the horse gallop, `cargo xtask
-//!   flow-experiments`): even a divergence-free perturbation of the ground truth (rotated
-//!   gradients, whose exact trajectories never collide on edges) leaves ~1–2% of the image
-//!   triangles flipped under the smooth-normal test of [`map_quality`] (the ground truth itself:
-//!   0.04–0.13%); the flow towards the ground-truth map removes about half of them, not all.
+//!   flow-experiments`). A map flowed by exact advection gets flipped image triangles in
+//!   proportion to how far it moves: the identity of cat1 moved by a rotated-gradient flow
+//!   (area-preserving, no edge collisions) has 44 / 64 / 125 / 216 / 351 / 732 flipped triangles
+//!   of 55 712 at τ = 0.05 / 0.1 / 0.25 / 0.5 / 1 / 2 (the ground truth 21). Ruled out as
+//!   causes: the advection (exact; ten steps of 0.1 and one step of 1 agree to 6e-14, so
+//!   sub-stepping changes nothing), slivers (the newly flipped triangles have median aspect
+//!   4.1 against 2.45 over all faces and were well oriented, median cos 0.99), and the
+//!   face-to-face jumps of the field: the same field averaged to the vertices, interpolated
+//!   linearly and followed by 3000 Euler sub-steps with |Δt|·Lip ≤ 0.1 flips more (551 at τ = 1;
+//!   that variant was measured and not kept). At τ = 0.05 the mean displacement is 0.16 edge
+//!   lengths, but the flipped triangles sit where the field is fast (their corners move
+//!   0.3–1 edge lengths); on regular icospheres exact flows flip only at large amplitudes, more on
+//!   the finer mesh. The step control therefore has a flip guard ([`FlipGuard`],
+//!   [`optimize_flow_guarded`]): no accepted step increases the flipped count (or, with
+//!   [`FlipGuard::Faces`], flips a new triangle). It cannot repair the flips the initial map
+//!   already has, and it can stop the iteration early.
 //!   With a wrong `C*` (the pipeline's map when WKS confuses left and right) the flow follows
-//!   `C*` and the error and the flips grow.
+//!   `C*` and the error grows.
 //! * [`smooth_map`] gives no homeomorphism guarantee: on remeshed TOSCA cats the smoothed
 //!   precise ZoomOut map is more continuous but still has many flipped triangles.
 //! * Fields are stationary within an outer iteration; a map is the composition of one flow
@@ -109,9 +121,9 @@ pub use basis::{FieldBasis, FieldBasisConfig, FieldKinds, FieldLabel, gradient_f
 pub use error::{Error, Result};
 pub use expm::{ExpmInfo, expm, expm_frechet, expm_frechet_many, expm_with_info};
 pub use flow::{
-    FlowConfig, FlowInfo, FlowIteration, StepModel, StopReason, optimize_flow, optimize_flow_with_progress,
-    smooth_random_coefficients, surface_map_fmap,
+    FlipGuard, FlowConfig, FlowInfo, FlowIteration, StepModel, StopReason, optimize_flow,
+    optimize_flow_guarded, optimize_flow_with_progress, smooth_random_coefficients, surface_map_fmap,
 };
 pub use mesh::{FlowMesh, SurfaceMap, SurfacePoint};
-pub use quality::{MapQuality, map_quality};
+pub use quality::{FaceOrientation, MapQuality, face_orientations, map_quality};
 pub use smooth::{SmoothConfig, smooth_map};

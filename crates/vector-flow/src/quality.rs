@@ -5,6 +5,7 @@
 use crate::basis::{cross, dot};
 use crate::error::{Error, Result};
 use crate::mesh::{FlowMesh, SurfaceMap};
+use rayon::prelude::*;
 
 /// Orientation and continuity of a map `T: M → N`.
 #[derive(Clone, Debug, PartialEq)]
@@ -48,35 +49,15 @@ pub fn map_quality(
         });
     }
     let x = map.positions(target);
-    let pts = map.points();
-    let mut flipped = 0;
-    let mut collapsed = 0;
+    let orientation = orientations_at(source_faces, target, map, &x)?;
+    let flipped = orientation.iter().filter(|&&o| o == FaceOrientation::Flipped).count();
+    let collapsed = orientation.iter().filter(|&&o| o == FaceOrientation::Collapsed).count();
     let mut sum = 0.0;
     let mut distortion = 0.0;
     let mut count = 0usize;
     let mut max_stretch: f64 = 0.0;
     for f in source_faces {
         let [i, j, k] = f.map(|v| v as usize);
-        let a = sub(x[j], x[i]);
-        let b = sub(x[k], x[i]);
-        let n = cross(a, b);
-        let mut reference = [0.0; 3];
-        for &v in &[i, j, k] {
-            let nv = target.smooth_normal(&pts[v]);
-            let len = dot(nv, nv).sqrt();
-            if len > 0.0 {
-                for d in 0..3 {
-                    reference[d] += nv[d] / len;
-                }
-            }
-        }
-        let s = dot(n, reference);
-        let scale = dot(a, a).max(dot(b, b));
-        if dot(n, n).sqrt() <= 1e-14 * scale {
-            collapsed += 1;
-        } else if s < 0.0 {
-            flipped += 1;
-        }
         for (p, q) in [(i, j), (j, k), (k, i)] {
             let d0 = norm(sub(source_positions[p], source_positions[q]));
             if d0 > 0.0 {
@@ -96,6 +77,84 @@ pub fn map_quality(
         mean_distortion: if count > 0 { distortion / count as f64 } else { 0.0 },
         max_stretch,
     })
+}
+
+/// The orientation of one image triangle (see [`face_orientations`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum FaceOrientation {
+    /// The image triangle agrees with the target's orientation.
+    Kept,
+    /// The image triangle is oriented against the target surface.
+    Flipped,
+    /// The image triangle has zero area.
+    Collapsed,
+}
+
+/// The orientation of every image triangle `(T(x_i), T(x_j), T(x_k))` of the source faces
+/// under `map`: its normal against the sum of the target's smooth normals at the three images
+/// (the test of [`MapQuality::flipped_faces`]). Only the source connectivity is needed.
+///
+/// # Errors
+/// [`Error::SizeMismatch`] when a face refers to a vertex the map lacks,
+/// [`Error::FaceOutOfRange`] for a point on a face the target lacks.
+pub fn face_orientations(
+    source_faces: &[[u32; 3]],
+    target: &FlowMesh,
+    map: &SurfaceMap,
+) -> Result<Vec<FaceOrientation>> {
+    for (i, p) in map.points().iter().enumerate() {
+        if p.face as usize >= target.n_faces() {
+            return Err(Error::FaceOutOfRange { point: i, face: p.face, n_faces: target.n_faces() });
+        }
+    }
+    orientations_at(source_faces, target, map, &map.positions(target))
+}
+
+fn orientations_at(
+    source_faces: &[[u32; 3]],
+    target: &FlowMesh,
+    map: &SurfaceMap,
+    x: &[[f64; 3]],
+) -> Result<Vec<FaceOrientation>> {
+    let pts = map.points();
+    if let Some(&v) = source_faces.iter().flatten().find(|&&v| v as usize >= pts.len()) {
+        return Err(Error::SizeMismatch {
+            operation: "face orientations",
+            left: "source face vertex",
+            left_size: v.to_string(),
+            right: "map points",
+            right_size: pts.len().to_string(),
+        });
+    }
+    Ok(source_faces
+        .par_iter()
+        .with_min_len(1024)
+        .map(|f| {
+            let [i, j, k] = f.map(|v| v as usize);
+            let a = sub(x[j], x[i]);
+            let b = sub(x[k], x[i]);
+            let n = cross(a, b);
+            let mut reference = [0.0; 3];
+            for &v in &[i, j, k] {
+                let nv = target.smooth_normal(&pts[v]);
+                let len = dot(nv, nv).sqrt();
+                if len > 0.0 {
+                    for d in 0..3 {
+                        reference[d] += nv[d] / len;
+                    }
+                }
+            }
+            let scale = dot(a, a).max(dot(b, b));
+            if dot(n, n).sqrt() <= 1e-14 * scale {
+                FaceOrientation::Collapsed
+            } else if dot(n, reference) < 0.0 {
+                FaceOrientation::Flipped
+            } else {
+                FaceOrientation::Kept
+            }
+        })
+        .collect())
 }
 
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {

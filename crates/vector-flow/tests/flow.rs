@@ -10,8 +10,9 @@ use opsurf_mesh_io::TriMesh;
 use opsurf_mesh_io::generate::icosphere;
 use opsurf_spectral::{EigsOptions, laplacian_basis};
 use opsurf_vector_flow::{
-    AdvectConfig, FieldBasis, FieldBasisConfig, FieldKinds, FlowConfig, FlowMesh, StepModel, StopReason,
-    SurfaceMap, advect_map, map_quality, optimize_flow, smooth_random_coefficients, surface_map_fmap,
+    AdvectConfig, FaceOrientation, FieldBasis, FieldBasisConfig, FieldKinds, FlipGuard, FlowConfig, FlowMesh,
+    StepModel, StopReason, SurfaceMap, advect_map, face_orientations, map_quality, optimize_flow,
+    optimize_flow_guarded, smooth_random_coefficients, surface_map_fmap,
 };
 
 struct Setup {
@@ -162,6 +163,51 @@ fn symmetry_blending_keeps_the_orientation_class() {
     // (compressing towards the symmetry plane also shrinks the odd functions' pull-backs).
     let (_, full) = optimize_flow(&s.mesh, &s.fields, &b, &b, &C_star, &start, &config).unwrap();
     assert!(full.final_energy < info.final_energy, "{} vs {}", full.final_energy, info.final_energy);
+}
+
+#[test]
+fn flip_guard_refuses_steps_that_flip_triangles() {
+    // C* is the functional map of a large exact flow of the identity (amplitude 0.2: its own
+    // image triangles are partly flipped). Flowing the identity towards it, the unguarded
+    // iteration flips triangles on the way; with the guard no accepted step flips any.
+    let s = ellipsoid(3, 20, 20, 8);
+    let id = SurfaceMap::identity(&s.mesh).unwrap();
+    let v0 = smooth_random_coefficients(&s.fields, 0.2, 3);
+    let field = s.fields.field(&s.mesh, &v0).unwrap();
+    let (moved, _) = advect_map(&s.mesh, &field, &id, 1.0, &AdvectConfig::default()).unwrap();
+    let C_star = s.fmap(&moved);
+    let b = s.basis();
+    let faces = s.tri.faces();
+    let flipped = |m: &SurfaceMap| {
+        face_orientations(faces, &s.mesh, m)
+            .unwrap()
+            .iter()
+            .filter(|&&o| o == FaceOrientation::Flipped)
+            .count()
+    };
+    let off = FlowConfig { max_iterations: 10, flip_guard: FlipGuard::Off, ..FlowConfig::default() };
+    let (free, info_free) =
+        optimize_flow_guarded(&s.mesh, &s.fields, &b, &b, &C_star, &id, faces, &off).unwrap();
+    assert!(info_free.final_energy < 0.1 * info_free.initial_energy);
+    assert!(flipped(&free) > 0, "the unguarded flow flips triangles");
+    assert_eq!(info_free.initial_flipped, Some(0));
+    for guard in [FlipGuard::Count, FlipGuard::Faces] {
+        let config = FlowConfig { flip_guard: guard, ..off.clone() };
+        let (out, info) =
+            optimize_flow_guarded(&s.mesh, &s.fields, &b, &b, &C_star, &id, faces, &config).unwrap();
+        assert_eq!(flipped(&out), 0, "{guard:?}");
+        assert!(info.final_energy < 0.5 * info.initial_energy, "{guard:?}: {info:?}");
+        assert!(info.iterations.iter().any(|it| it.refused_by_guard > 0), "{guard:?}: the guard acted");
+        for it in &info.iterations {
+            assert_eq!(it.flipped, Some(0), "{guard:?}: {it:?}");
+        }
+        let q = map_quality(s.tri.positions(), faces, &s.mesh, &out).unwrap();
+        assert_eq!(q.flipped_faces, 0);
+    }
+    // Without the source faces (optimize_flow) the guard cannot apply.
+    let (_, plain) = optimize_flow(&s.mesh, &s.fields, &b, &b, &C_star, &id, &off).unwrap();
+    assert_eq!(plain.initial_flipped, None);
+    assert_eq!(plain.final_energy, info_free.final_energy);
 }
 
 #[test]

@@ -72,12 +72,17 @@
 //!   the two faces' tangential components proposed by the spec.
 //! * Symmetry blending with `C* = ½(C_id + C_sym)` (spec §6.7a): the flow keeps the
 //!   orientation class of the initial map (flows are isotopic to the identity), but the exact
-//!   symmetry is *not* a minimiser of the blended energy: `C*` kills the odd functions, and
-//!   any map that blurs them (barycentric images between vertices, or compression towards the
-//!   symmetry plane with gradient fields) has a lower energy than the symmetry itself. From a
-//!   perturbed symmetry the flow moves towards the symmetry but stops short of it; use
-//!   rotated gradients only ([`FieldKinds::RotatedGradients`], area-preserving flows) and a
-//!   rectangular `C*` (k_M > k_N) to limit this.
+//!   symmetry is *not* a minimiser of the blended energy, not even a stationary point: `C*`
+//!   kills the odd functions, and any map that blurs them (barycentric images between
+//!   vertices, or compression towards the symmetry plane with gradient fields) has a lower
+//!   energy than the symmetry itself. Measured on the ellipsoid of the tests (energy of the
+//!   symmetry 8.0): started *at* the symmetry the flow lowers the energy to 7.56 and moves
+//!   0.044 away from it (more than the 0.037 of the perturbation), while from the perturbed
+//!   symmetry towards `C_sym` itself it converges (0.037 → 0.0002). So "from a perturbed
+//!   symmetry it converges to the symmetry" does not hold for the blend; the flow moves towards
+//!   the symmetry and stops short of it. Rotated gradients only
+//!   ([`FieldKinds::RotatedGradients`], area-preserving flows) and a rectangular `C*`
+//!   (k_M > k_N) limit the drift.
 //! * Triangle flips (measured on TOSCA hires cat0 → cat1 and the horse gallop, `cargo xtask
 //!   flow-experiments`). A map flowed by exact advection gets flipped image triangles in
 //!   proportion to how far it moves: the identity of cat1 moved by a rotated-gradient flow

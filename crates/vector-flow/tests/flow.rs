@@ -163,6 +163,18 @@ fn symmetry_blending_keeps_the_orientation_class() {
     // (compressing towards the symmetry plane also shrinks the odd functions' pull-backs).
     let (_, full) = optimize_flow(&s.mesh, &s.fields, &b, &b, &C_star, &start, &config).unwrap();
     assert!(full.final_energy < info.final_energy, "{} vs {}", full.final_energy, info.final_energy);
+
+    // Why it stops short: the exact symmetry is not even a stationary point of the blended
+    // energy (the flow started there lowers it and moves away), whereas towards C_sym itself
+    // the same flow from the same perturbed start converges to the symmetry.
+    let (away, from_exact) = optimize_flow(&s.mesh, &s.fields, &b, &b, &C_star, &sym, &config).unwrap();
+    assert!(from_exact.iterations[0].accepted, "{:?}", from_exact.iterations[0]);
+    assert!(from_exact.final_energy < 0.98 * e_sym, "{} vs {e_sym}", from_exact.final_energy);
+    assert!(s.mean_distance(&away, &sym) > 0.01, "moved away: {}", s.mean_distance(&away, &sym));
+    let (to_sym, _) = optimize_flow(&s.mesh, &area_preserving, &b, &b, &C_sym, &start, &config).unwrap();
+    let d_sym = s.mean_distance(&to_sym, &sym);
+    assert!(d_sym < 0.05 * d0, "towards C_sym: {d_sym} vs initial {d0}");
+    assert!(d_sym < 0.1 * d1, "towards C_sym: {d_sym} vs the blend's {d1}");
 }
 
 #[test]

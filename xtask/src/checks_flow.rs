@@ -683,6 +683,9 @@ fn remeshed_comparison(
     rows.push(
         surface_row("flow towards C_zoomout from the 40-step start, flip guard", &out40)?.flow(&info, secs),
     );
+    let (out40_free, info, secs) =
+        run_flow(&experiment, &source, &target, &both, &C_zo_t, &init40, sizes.iterations)?;
+    rows.push(surface_row("flow towards C_zoomout from the 40-step start", &out40_free)?.flow(&info, secs));
     if figures {
         let up = Axis::Z;
         let nn = SurfaceMap::from_vertices(r.T_21_fit.T_21(), &target.mesh)?;

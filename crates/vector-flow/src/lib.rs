@@ -102,8 +102,16 @@
 //!   already has, and it can stop the iteration early.
 //!   With a wrong `C*` (the pipeline's map when WKS confuses left and right) the flow follows
 //!   `C*` and the error grows.
-//! * [`smooth_map`] gives no homeomorphism guarantee: on remeshed TOSCA cats the smoothed
-//!   precise ZoomOut map is more continuous but still has many flipped triangles.
+//! * [`smooth_map`] gives no homeomorphism guarantee: on the remeshed TOSCA cats (5k vertices,
+//!   `cargo xtask flow-experiments`, C* the 50 × 50 WKS fit) the precise ZoomOut map smoothed
+//!   by 40 steps still has 15–18% flipped image triangles (NN / ICP / ZoomOut vertex maps 7–9%),
+//!   although its edge-length continuity is the best of all maps. The guarded flow from it
+//!   keeps that continuity (cat0 → cat1: Euclidean mean edge ratio 1.37 against ICP 1.67,
+//!   ZoomOut 1.84, NN 2.19; error 0.0898 against 0.087 / 0.097 / 0.184) but on cat0 → cat2 and
+//!   cat0 → cat3 the guard refuses every step (the map stays the smoothed start); unguarded, the
+//!   flow lowers the energy by 35–55% and the error slightly and loses part of the continuity
+//!   (1.31–1.65), still ahead of ZoomOut and NN. On geodesic continuity ICP is level with or
+//!   ahead of the flow on cat2 and cat3.
 //! * Fields are stationary within an outer iteration; a map is the composition of one flow
 //!   per accepted iteration.
 //! * Genus > 0 lacks the harmonic fields; boundaries break the antisymmetry of rotated

@@ -78,9 +78,14 @@
 //!   energy than the symmetry itself. Measured on the ellipsoid of the tests (energy of the
 //!   symmetry 8.0): started *at* the symmetry the flow lowers the energy to 7.56 and moves
 //!   0.044 away from it (more than the 0.037 of the perturbation), while from the perturbed
-//!   symmetry towards `C_sym` itself it converges (0.037 → 0.0002). So "from a perturbed
-//!   symmetry it converges to the symmetry" does not hold for the blend; the flow moves towards
-//!   the symmetry and stops short of it. Rotated gradients only
+//!   symmetry towards `C_sym` itself it converges (0.037 → 0.0002). TOSCA hires cat0 (k 60 × 30,
+//!   K = 15, `cargo xtask flow-experiments`; errors √area-normalised, to the symmetry): started at
+//!   the symmetry the ∇+J∇ flow moves to 0.0100 from it (energy 10.0 → 9.783); from the
+//!   perturbed symmetry (0.0161) it reaches 0.0108 at energy 9.786, the same minimum; towards
+//!   `C_sym` from the same start it reaches 0.0003. So the flow does converge, to the blended
+//!   energy's minimiser next to the symmetry, which is not the symmetry: "from a perturbed
+//!   symmetry it converges to the symmetry" (spec §6.7a) cannot hold for this `C*`. Rotated
+//!   gradients only
 //!   ([`FieldKinds::RotatedGradients`], area-preserving flows) and a rectangular `C*`
 //!   (k_M > k_N) limit the drift.
 //! * Triangle flips (measured on TOSCA hires cat0 → cat1 and the horse gallop, `cargo xtask

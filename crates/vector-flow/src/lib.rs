@@ -82,7 +82,9 @@
 //!   K = 15, `cargo xtask flow-experiments`; errors √area-normalised, to the symmetry): started at
 //!   the symmetry the ∇+J∇ flow moves to 0.0100 from it (energy 10.0 → 9.783); from the
 //!   perturbed symmetry (0.0161) it reaches 0.0108 at energy 9.786, the same minimum; towards
-//!   `C_sym` from the same start it reaches 0.0003. So the flow does converge, to the blended
+//!   `C_sym` from the same start it reaches 0.0003 (michael11, whose `.sym` is approximate:
+//!   0.0114 → 0.0103 towards the blend, 0.0160 started at the symmetry, 0.0016 towards
+//!   `C_sym`). So the flow does converge, to the blended
 //!   energy's minimiser next to the symmetry, which is not the symmetry: "from a perturbed
 //!   symmetry it converges to the symmetry" (spec §6.7a) cannot hold for this `C*`. Rotated
 //!   gradients only

@@ -72,21 +72,53 @@
 //!   the two faces' tangential components proposed by the spec.
 //! * Symmetry blending with `C* = ½(C_id + C_sym)` (spec §6.7a): the flow keeps the
 //!   orientation class of the initial map (flows are isotopic to the identity), but the exact
-//!   symmetry is *not* a minimiser of the blended energy: `C*` kills the odd functions, and
-//!   any map that blurs them (barycentric images between vertices, or compression towards the
-//!   symmetry plane with gradient fields) has a lower energy than the symmetry itself. From a
-//!   perturbed symmetry the flow moves towards the symmetry but stops short of it; use
-//!   rotated gradients only ([`FieldKinds::RotatedGradients`], area-preserving flows) and a
-//!   rectangular `C*` (k_M > k_N) to limit this.
+//!   symmetry is *not* a minimiser of the blended energy, not even a stationary point: `C*`
+//!   kills the odd functions, and any map that blurs them (barycentric images between
+//!   vertices, or compression towards the symmetry plane with gradient fields) has a lower
+//!   energy than the symmetry itself. Measured on the ellipsoid of the tests (energy of the
+//!   symmetry 8.0): started *at* the symmetry the flow lowers the energy to 7.56 and moves
+//!   0.044 away from it (more than the 0.037 of the perturbation), while from the perturbed
+//!   symmetry towards `C_sym` itself it converges (0.037 → 0.0002). TOSCA hires cat0 (k 60 × 30,
+//!   K = 15, `cargo xtask flow-experiments`; errors √area-normalised, to the symmetry): started at
+//!   the symmetry the ∇+J∇ flow moves to 0.0100 from it (energy 10.0 → 9.783); from the
+//!   perturbed symmetry (0.0161) it reaches 0.0108 at energy 9.786, the same minimum; towards
+//!   `C_sym` from the same start it reaches 0.0003 (michael11, whose `.sym` is approximate:
+//!   0.0114 → 0.0103 towards the blend, 0.0160 started at the symmetry, 0.0016 towards
+//!   `C_sym`). So the flow does converge, to the blended
+//!   energy's minimiser next to the symmetry, which is not the symmetry: "from a perturbed
+//!   symmetry it converges to the symmetry" (spec §6.7a) cannot hold for this `C*`. Rotated
+//!   gradients only
+//!   ([`FieldKinds::RotatedGradients`], area-preserving flows) and a rectangular `C*`
+//!   (k_M > k_N) limit the drift.
 //! * Triangle flips (measured on TOSCA hires cat0 → cat1 and the horse gallop, `cargo xtask
-//!   flow-experiments`): even a divergence-free perturbation of the ground truth (rotated
-//!   gradients, whose exact trajectories never collide on edges) leaves ~1–2% of the image
-//!   triangles flipped under the smooth-normal test of [`map_quality`] (the ground truth itself:
-//!   0.04–0.13%); the flow towards the ground-truth map removes about half of them, not all.
+//!   flow-experiments`). A map flowed by exact advection gets flipped image triangles in
+//!   proportion to how far it moves: the identity of cat1 moved by a rotated-gradient flow
+//!   (area-preserving, no edge collisions) has 44 / 64 / 125 / 216 / 351 / 732 flipped triangles
+//!   of 55 712 at τ = 0.05 / 0.1 / 0.25 / 0.5 / 1 / 2 (the ground truth 21). Ruled out as
+//!   causes: the advection (exact; ten steps of 0.1 and one step of 1 agree to 6e-14, so
+//!   sub-stepping changes nothing), slivers (the newly flipped triangles have median aspect
+//!   4.1 against 2.45 over all faces and were well oriented, median cos 0.99), and the
+//!   face-to-face jumps of the field: the same field averaged to the vertices, interpolated
+//!   linearly and followed by 3000 Euler sub-steps with |Δt|·Lip ≤ 0.1 flips more (551 at τ = 1;
+//!   that variant was measured and not kept). At τ = 0.05 the mean displacement is 0.16 edge
+//!   lengths, but the flipped triangles sit where the field is fast (their corners move
+//!   0.3–1 edge lengths); on regular icospheres exact flows flip only at large amplitudes, more on
+//!   the finer mesh. The step control therefore has a flip guard ([`FlipGuard`],
+//!   [`optimize_flow_guarded`]): no accepted step increases the flipped count (or, with
+//!   [`FlipGuard::Faces`], flips a new triangle). It cannot repair the flips the initial map
+//!   already has, and it can stop the iteration early.
 //!   With a wrong `C*` (the pipeline's map when WKS confuses left and right) the flow follows
-//!   `C*` and the error and the flips grow.
-//! * [`smooth_map`] gives no homeomorphism guarantee: on remeshed TOSCA cats the smoothed
-//!   precise ZoomOut map is more continuous but still has many flipped triangles.
+//!   `C*` and the error grows.
+//! * [`smooth_map`] gives no homeomorphism guarantee: on the remeshed TOSCA cats (5k vertices,
+//!   `cargo xtask flow-experiments`, C* the 50 × 50 WKS fit) the precise ZoomOut map smoothed
+//!   by 40 steps still has 15–18% flipped image triangles (NN / ICP / ZoomOut vertex maps 7–9%),
+//!   although its edge-length continuity is the best of all maps. The guarded flow from it
+//!   keeps that continuity (cat0 → cat1: Euclidean mean edge ratio 1.37 against ICP 1.67,
+//!   ZoomOut 1.84, NN 2.19; error 0.0898 against 0.087 / 0.097 / 0.184) but on cat0 → cat2 and
+//!   cat0 → cat3 the guard refuses every step (the map stays the smoothed start); unguarded, the
+//!   flow lowers the energy by 35–55% and the error slightly and loses part of the continuity
+//!   (1.31–1.65), still ahead of ZoomOut and NN. On geodesic continuity ICP is level with or
+//!   ahead of the flow on cat2 and cat3.
 //! * Fields are stationary within an outer iteration; a map is the composition of one flow
 //!   per accepted iteration.
 //! * Genus > 0 lacks the harmonic fields; boundaries break the antisymmetry of rotated
@@ -109,9 +141,9 @@ pub use basis::{FieldBasis, FieldBasisConfig, FieldKinds, FieldLabel, gradient_f
 pub use error::{Error, Result};
 pub use expm::{ExpmInfo, expm, expm_frechet, expm_frechet_many, expm_with_info};
 pub use flow::{
-    FlowConfig, FlowInfo, FlowIteration, StepModel, StopReason, optimize_flow, optimize_flow_with_progress,
-    smooth_random_coefficients, surface_map_fmap,
+    FlipGuard, FlowConfig, FlowInfo, FlowIteration, StepModel, StopReason, optimize_flow,
+    optimize_flow_guarded, optimize_flow_with_progress, smooth_random_coefficients, surface_map_fmap,
 };
 pub use mesh::{FlowMesh, SurfaceMap, SurfacePoint};
-pub use quality::{MapQuality, map_quality};
+pub use quality::{FaceOrientation, MapQuality, face_orientations, map_quality};
 pub use smooth::{SmoothConfig, smooth_map};

@@ -184,7 +184,7 @@ def main():
                 t, maps = runs[var]
                 files = {}
                 for stage, p2p in maps.items():
-                    path = os.path.join(workdir, f"{s}__{tname}.{var}.{stage}.npy")
+                    path = os.path.join(workdir, f"{fam}__{s}__{tname}.{var}.{stage}.npy")
                     np.save(path, np.asarray(p2p, dtype=np.int64))
                     files[stage] = os.path.abspath(path)
                 log(f"peers: pyFM {fam} {s} -> {tname} (orientation {var}): "

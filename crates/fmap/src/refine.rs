@@ -79,13 +79,27 @@ pub fn icp(
     let Phi1 = basis1.leading(k1, 1)?;
     let Phi2 = basis2.leading(k2, 2)?;
     let A2Phi2 = basis2.mass_times(Phi2);
+    icp_iterate(C_12, basis1, basis2, config, |C| {
+        let nn = fmap_to_p2p_neighbors(C, basis1, basis2, config.method)?;
+        Ok((mean(&nn.sq_dist), gathered_product(A2Phi2.as_ref(), Phi1, &nn.index)))
+    })
+}
+
+/// The ICP loop shared by [`icp`] and [`icp_sampled`]: `step(C)` returns the energy of C's
+/// nearest-neighbour map and the (unprojected) map fitted to it; the projection onto
+/// orthonormal maps, the stopping rule and the final dense point map are common.
+fn icp_iterate(
+    C_12: &FunctionalMap,
+    basis1: &ShapeBasis<'_>,
+    basis2: &ShapeBasis<'_>,
+    config: &IcpConfig,
+    mut step: impl FnMut(faer::MatRef<'_, f64>) -> Result<(f64, Mat<f64>)>,
+) -> Result<(FunctionalMap, PointMap, IcpInfo)> {
     let mut C = C_12.C_12().to_owned();
     let mut iterations = Vec::new();
     let mut converged = false;
     for _ in 0..config.max_iterations {
-        let nn = fmap_to_p2p_neighbors(C.as_ref(), basis1, basis2, config.method)?;
-        let energy = mean(&nn.sq_dist);
-        let Cp = gathered_product(A2Phi2.as_ref(), Phi1, &nn.index);
+        let (energy, Cp) = step(C.as_ref())?;
         let C_new = orthogonal_projection(&Cp)?;
         let change = max_abs_diff(&C_new, &C);
         C = C_new;
@@ -309,24 +323,10 @@ pub fn icp_sampled(
     }
     let (k2, k1) = (C_12.k2(), C_12.k1());
     let (S1, S2) = sampled_bases(basis1, basis2, samples1, samples2, k1, k2)?;
-    let mut C = C_12.C_12().to_owned();
-    let mut iterations = Vec::new();
-    let mut converged = false;
-    for _ in 0..config.max_iterations {
-        let nn = sampled_neighbors(C.as_ref(), S1.as_ref(), S2.as_ref(), config.method)?;
-        let energy = mean(&nn.sq_dist);
-        let C_new = orthogonal_projection(&sampled_lstsq(S1.as_ref(), S2.as_ref(), &nn.index, k1, k2)?)?;
-        let change = max_abs_diff(&C_new, &C);
-        C = C_new;
-        iterations.push(IcpIteration { energy, change });
-        if change <= config.tol {
-            converged = true;
-            break;
-        }
-    }
-    let nn = fmap_to_p2p_neighbors(C.as_ref(), basis1, basis2, config.method)?;
-    let info = IcpInfo { iterations, converged, final_energy: mean(&nn.sq_dist) };
-    Ok((FunctionalMap::new(C)?, PointMap::new(nn.index, basis1.n_vertices())?, info))
+    icp_iterate(C_12, basis1, basis2, config, |C| {
+        let nn = sampled_neighbors(C, S1.as_ref(), S2.as_ref(), config.method)?;
+        Ok((mean(&nn.sq_dist), sampled_lstsq(S1.as_ref(), S2.as_ref(), &nn.index, k1, k2)?))
+    })
 }
 
 /// The rows of the samples of the leading `k1` / `k2` basis functions (`S1`, `S2`), after

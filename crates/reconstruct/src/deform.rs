@@ -324,26 +324,30 @@ pub fn recover_full(
     // preconditioned residual: the factor multiplies kernel components of the rounding by
     // 1/ε, and CG, seeing no curvature there, would take huge steps along them once the
     // residual reaches round-off.
-    let kernel = rigid_kernel(positions, !(W.is_some() && options.mu_smooth > 0.0));
-    let deflate = |v: &mut faer::Col<f64>| {
-        for q in &kernel {
-            let c: f64 = (0..p).map(|i| q[i] * v[i]).sum();
-            for i in 0..p {
-                v[i] -= c * q[i];
+    let part = if W.is_some() && options.mu_smooth > 0.0 { RigidPart::Translations } else { RigidPart::Full };
+    // The least-squares rigid part with unit weights is the Euclidean projection onto the
+    // rigid motions, so `remove_rigid` is the deflation.
+    let deflate = |v: &mut faer::Col<f64>| -> Result<()> {
+        let field: Vec<[f64; 3]> = (0..p / 3).map(|i| [v[3 * i], v[3 * i + 1], v[3 * i + 2]]).collect();
+        let (rest, _) = remove_rigid(positions, &field, None, part)?;
+        for (i, r) in rest.iter().enumerate() {
+            for d in 0..3 {
+                v[3 * i + d] = r[d];
             }
         }
+        Ok(())
     };
-    let precondition = |r: &faer::Col<f64>| -> faer::Col<f64> {
+    let precondition = |r: &faer::Col<f64>| -> Result<faer::Col<f64>> {
         let mut z = Mat::from_fn(p, 1, |i, _| r[i]);
         llt.solve_in_place(z.as_mut());
         let mut z = faer::Col::from_fn(p, |i| z[(i, 0)]);
-        deflate(&mut z);
-        z
+        deflate(&mut z)?;
+        Ok(z)
     };
     let mut u = faer::Col::<f64>::zeros(p);
     let mut r = rhs.clone();
-    deflate(&mut r);
-    let mut z = precondition(&r);
+    deflate(&mut r)?;
+    let mut z = precondition(&r)?;
     let mut dir = z.clone();
     let mut rz = r.transpose() * &z;
     let mut iterations = 0;
@@ -366,7 +370,7 @@ pub fn recover_full(
         if small_steps >= 3 {
             break;
         }
-        z = precondition(&r);
+        z = precondition(&r)?;
         let rz_new = r.transpose() * &z;
         dir = &z + faer::Scale(rz_new / rz) * &dir;
         rz = rz_new;
@@ -376,38 +380,6 @@ pub fn recover_full(
     let res: f64 = (0..delta.len()).map(|i| (Lu[i] - delta[i]).powi(2)).sum::<f64>().sqrt();
     let U = (0..p / 3).map(|v| [u[3 * v], u[3 * v + 1], u[3 * v + 2]]).collect();
     Ok((U, FullInfo { iterations, relative_residual: if dn > 0.0 { res / dn } else { res } }))
-}
-
-/// An orthonormal basis (vec layout, 3n) of the infinitesimal rigid motions of `X`: the three
-/// translations, and with `rotations` the three rotations `e_a × x` (Gram–Schmidt, twice).
-fn rigid_kernel(X: &[[f64; 3]], rotations: bool) -> Vec<Vec<f64>> {
-    let p = 3 * X.len();
-    let mut fields: Vec<Vec<f64>> =
-        (0..3).map(|d| (0..p).map(|i| if i % 3 == d { 1.0 } else { 0.0 }).collect()).collect();
-    if rotations {
-        for a in 0..3 {
-            let mut e = [0.0; 3];
-            e[a] = 1.0;
-            let w = RigidMotion { omega: e, b: [0.0; 3] };
-            fields.push(X.iter().flat_map(|&x| w.at(x)).collect());
-        }
-    }
-    let mut basis: Vec<Vec<f64>> = Vec::new();
-    for mut f in fields {
-        for _ in 0..2 {
-            for q in &basis {
-                let c: f64 = f.iter().zip(q).map(|(a, b)| a * b).sum();
-                f.iter_mut().zip(q).for_each(|(a, b)| *a -= c * b);
-            }
-        }
-        let n = f.iter().map(|a| a * a).sum::<f64>().sqrt();
-        // A degenerate geometry (all points on a line) has fewer independent rotations.
-        if n > 1e-12 * (p as f64).sqrt() {
-            f.iter_mut().for_each(|a| *a /= n);
-            basis.push(f);
-        }
-    }
-    basis
 }
 
 /// A rigid (infinitesimal) motion `x ↦ ω × x + b`.

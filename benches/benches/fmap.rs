@@ -1,6 +1,8 @@
 //! The functional-map pipeline ([`opsurf_fmap::match_shapes`], default settings, those of
-//! `opsurf match`: k = 100 bases, WKS 100, fit 50 × 50 with descriptor commutativity and the
-//! orientation term, fast ZoomOut 50 → 100 step 5 on 500 samples) and its stages on real pairs:
+//! `opsurf match`: k = 100 bases, WKS 100, fit 30 × 30 with descriptor commutativity and the
+//! orientation term, 10 fast ICP iterations (2000 farthest-point samples of shape 2 against
+//! every vertex of shape 1), fast ZoomOut 30 → 100 step 5 on 500 samples) and its stages on
+//! real pairs:
 //!
 //! | size | pair |
 //! |---|---|
@@ -11,23 +13,24 @@
 //! the reverse map), `fmap_preprocess/<size>` (both bases and WKS), `fmap_fit/<size>` (the
 //! estimation from given bases and descriptors, operators included: the dense solver),
 //! `fmap_fit_operators/<size>` (its multiplication and orientation operators of both shapes,
-//! k = 50 on every 5th WKS column), `fmap_fit_cg/<size>` (the same fit by matrix-free CG to
+//! k = 30 on every 5th WKS column), `fmap_fit_cg/<size>` (the same fit by matrix-free CG to
 //! `1e-10`, for comparison with the dense solver),
-//! `fmap_initial_point_map/<size>` (the point map of the fitted map), `fmap_zoomout/<size>`
-//! (fast ZoomOut 50 → 100 from the fitted map, sampling and final dense point map included).
+//! `fmap_initial_point_map/<size>` (the point map of the fitted map), `fmap_icp/<size>` (fast
+//! ICP from the fitted map, sampling and final dense point map included), `fmap_zoomout/<size>`
+//! (fast ZoomOut 30 → 100 from the ICP map, sampling and final dense point map included).
 //! In quick mode (`OPSURF_BENCH_QUICK`) only the 5k stages run. The meshes come from
 //! `../shared/data`; without it nothing runs.
 //!
 //! `cargo xtask bench --peers` runs pyFM 1.3.1 on the same pairs with the same settings
-//! (`xtask/peers/fmap.py`: `w_dcomm = 1`, `w_orient = 1`, dense ZoomOut 50 → 100 step 5) and
-//! reports `fmap_<stage>` ratios.
+//! (`xtask/peers/fmap.py`: K = 30, `w_dcomm = 1`, `w_orient = 1`, dense ICP 10 iterations,
+//! dense ZoomOut 30 → 100 step 5 from the ICP map) and reports `fmap_<stage>` ratios.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use opsurf_fem_operators::{MassKind, mass};
 use opsurf_fmap::operators::{multiplication_operators, orientation_operators};
 use opsurf_fmap::{
     FitConfig, FitSolver, FpsMetric, NoProgress, P2pMethod, PipelineConfig, ShapeBasis,
-    farthest_point_sampling, fit_with_meshes, fmap_to_p2p, match_shapes, zoomout_sampled,
+    farthest_point_sampling, fit_with_meshes, fmap_to_p2p, icp_sampled, match_shapes, zoomout_sampled,
 };
 use opsurf_spectral::descriptors::{WksSampling, wks_auto};
 use opsurf_spectral::{EigsOptions, laplacian_basis};
@@ -75,6 +78,14 @@ fn fmap(c: &mut Criterion) {
                 .expect("fit")
         };
         let (C_fit, _) = fit();
+        let icp_config = config.icp.expect("default ICP");
+        let n_icp = config.icp_samples.expect("default fast ICP");
+        let every1: Vec<u32> = (0..mesh_target.n_vertices()).map(|v| v as u32).collect();
+        let fast_icp = || {
+            let q2 = farthest_point_sampling(&mesh_source, n_icp, FpsMetric::Euclidean, 0).expect("fps 2");
+            icp_sampled(&C_fit, &s1, &s2, &every1, &q2, &icp_config).expect("icp")
+        };
+        let (C_icp, _, _) = fast_icp();
         let zo = config.zoomout.expect("default ZoomOut");
         let n_samples = config.zoomout_samples.expect("default fast ZoomOut");
         let fast_zoomout = || {
@@ -82,7 +93,7 @@ fn fmap(c: &mut Criterion) {
                 farthest_point_sampling(&mesh_target, n_samples, FpsMetric::Euclidean, 0).expect("fps 1");
             let s_2 =
                 farthest_point_sampling(&mesh_source, n_samples, FpsMetric::Euclidean, 0).expect("fps 2");
-            zoomout_sampled(&C_fit, &s1, &s2, &s_1, &s_2, &zo).expect("zoomout")
+            zoomout_sampled(&C_icp, &s1, &s2, &s_1, &s_2, &zo).expect("zoomout")
         };
         // Checksum outside the timed loops: ZoomOut reaches 100 × 100 and maps every vertex.
         let (C, T, _) = fast_zoomout();
@@ -150,6 +161,12 @@ fn fmap(c: &mut Criterion) {
         group.sample_size(10);
         group.bench_function(BenchmarkId::from_parameter(size), |b| {
             b.iter(|| black_box(fmap_to_p2p(&C_fit, &s1, &s2, P2pMethod::Standard).expect("p2p").n2()));
+        });
+        group.finish();
+        let mut group = c.benchmark_group("fmap_icp");
+        group.sample_size(10);
+        group.bench_function(BenchmarkId::from_parameter(size), |b| {
+            b.iter(|| black_box(fast_icp().2.final_energy));
         });
         group.finish();
         let mut group = c.benchmark_group("fmap_zoomout");

@@ -164,7 +164,7 @@ def main():
         timed[(ps, pt)] = run_pair(TriMesh, FunctionalMapping, ps, pt, ["on"])
         t = timed[(ps, pt)]["on"][0]
         log(f"peers: pyFM pipeline {label}: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
-        for stage in ("pipeline", "preprocess", "fit", "initial_point_map", "zoomout"):
+        for stage in ("pipeline", "preprocess", "fit", "initial_point_map", "icp", "zoomout"):
             out.append(dict(peer="pyFM", variant=f"{stage} (K={K_FIT}, WKS 100, dcomm 1, orient 1, ICP 10, ZoomOut {K_FIT}->100 step 5)",
                             compare=f"fmap_{stage}", size=label, median_ns=t[stage] * 1e9, runs=1))
 

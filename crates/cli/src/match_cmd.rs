@@ -2,8 +2,9 @@
 //! functional-map pipeline of [`opsurf_fmap::match_shapes`]: Laplace–Beltrami bases (k = 100),
 //! WKS (100 energies), the fit at `--k-fit` (30) with descriptor preservation, Laplacian
 //! commutativity, descriptor commutativity and the orientation-preserving term (without it,
-//! left/right-symmetric shapes are often matched to their mirror image), 10 dense ICP iterations
-//! (`--no-icp` skips them, `--icp-samples N` runs them on N farthest-point samples), and fast
+//! left/right-symmetric shapes are often matched to their mirror image), 10 fast ICP iterations
+//! (2000 farthest-point samples of SOURCE against every TARGET vertex; `--icp-samples 0`: dense,
+//! `--no-icp` skips them), and fast
 //! ZoomOut to `--k` (100) on 500 samples (`--zoomout-samples 0`: dense).
 //! Every stage runs on unit-area copies of the shapes, so the result does not depend on the
 //! units of the files; `fmap.txt` is expressed in the bases of the meshes as given.
@@ -97,9 +98,9 @@ pub(crate) struct MatchArgs {
     /// Skip the 10 ICP iterations between the fit and ZoomOut.
     #[arg(long)]
     no_icp: bool,
-    /// Fast ICP on N Euclidean farthest-point samples per shape (0, the default: dense ICP on
-    /// every vertex, which is more robust: see `PipelineConfig::icp_samples`).
-    #[arg(long, value_name = "N", default_value_t = 0)]
+    /// Fast ICP with N Euclidean farthest-point samples of SOURCE as queries against every
+    /// TARGET vertex (0: dense ICP on every vertex of both; see `PipelineConfig::icp_samples`).
+    #[arg(long, value_name = "N", default_value_t = 2000)]
     icp_samples: usize,
     /// Number of WKS descriptors.
     #[arg(long, default_value_t = 100)]

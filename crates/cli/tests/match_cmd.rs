@@ -96,7 +96,8 @@ fn permuted_rigid_copy_gives_the_exact_permutation_and_a_signed_identity_fmap() 
     assert_eq!(stages, ["init", "icp", "zoomout"]);
     assert_eq!(r["settings"]["orientation_weight"].as_f64(), Some(1.0));
     assert_eq!(r["settings"]["k_fit"].as_u64(), Some(30));
-    assert!(r["settings"]["zoomout_samples"].is_null() && r["settings"]["icp_samples"].is_null());
+    assert!(r["settings"]["zoomout_samples"].is_null());
+    assert_eq!(r["settings"]["icp_samples"].as_u64(), Some(2000));
     assert_eq!(r["settings"]["unit_area_normalization"].as_bool(), Some(true));
     for stage in ["bases", "descriptors", "fit", "icp", "zoomout", "pipeline_total"] {
         assert!(r["timings_seconds"][stage].as_f64().is_some_and(|t| t >= 0.0), "timing {stage}");

@@ -10,14 +10,17 @@
 //! tile of a few hundred vertices has a radius larger than the distance between tile centres,
 //! so nothing was pruned.)
 //!
-//! The screening GEMM runs in f32 (twice the f64 throughput) when every coordinate is at most
-//! `1e15` in magnitude, in f64 otherwise; the rounding window below accounts for the precision
-//! used (including the rounding of the inputs to f32), so the answer stays exact.
+//! The screening GEMM and the expanded values run in f32 (twice the f64 throughput) when every
+//! coordinate is at most `1e15` in magnitude, in f64 otherwise; the rounding window below accounts
+//! for the precision used (the rounding of the inputs, of `‖p‖²` and of the subtraction
+//! included), so the answer stays exact. Each tile column is scanned twice with vectorisable
+//! loops: its minimum first, then, only when that minimum is within the window of the query's
+//! running minimum, its candidates (most columns stop after the first pass).
 //!
 //! **Exactness and ties.** The expanded form suffers from cancellation: its rounding error is
 //! about `d ε (‖q‖² + ‖p‖²)`, which can exceed the gap between the two nearest points. So every
 //! point whose expanded value lies within a rigorous bound `2 (d + 4) ε (3 max‖p‖² + 2‖q‖²)` of
-//! the running minimum (with f32's ε for the f32 screen) is kept as a candidate, and the winner is chosen by recomputing
+//! the running minimum (`2 (d + 8) ε` with f32's ε for the f32 screen) is kept as a candidate, and the winner is chosen by recomputing
 //! `Σ_l (q_l − p_l)²` directly (no cancellation), the smallest index winning exact ties. The
 //! result is therefore the true nearest neighbour up to the rounding of that direct sum, the
 //! same answer a naive double loop gives, and it does not depend on the number of threads.
@@ -88,7 +91,7 @@ pub fn nearest_neighbors(queries: MatRef<'_, f64>, points: MatRef<'_, f64>) -> R
     if max_abs <= F32_SAFE {
         let P = Mat::from_fn(n, d, |i, l| points[(i, l)] as f32);
         let Q = Mat::from_fn(m, d, |j, l| queries[(j, l)] as f32);
-        let scale = 2.0 * (d as f64 + 6.0) * f64::from(f32::EPSILON);
+        let scale = 2.0 * (d as f64 + 8.0) * f64::from(f32::EPSILON);
         Ok(screen(P.as_ref(), Q.as_ref(), &p_rows, &q_rows, scale))
     } else {
         let scale = 2.0 * (d as f64 + 4.0) * f64::EPSILON;
@@ -99,22 +102,106 @@ pub fn nearest_neighbors(queries: MatRef<'_, f64>, points: MatRef<'_, f64>) -> R
 /// Coordinates up to this magnitude keep all squares and products well inside f32's range.
 const F32_SAFE: f64 = 1e15;
 
-/// The tiled screening and exact selection, with the GEMM in precision `T` and the window
-/// `scale · (3 max‖p‖² + 2‖q‖²)`.
-fn screen<T>(
+/// The scalar of the screening GEMM and scan (f32 or f64), with the plain arithmetic the scan
+/// needs so that it compiles to vector instructions.
+trait Screen:
+    faer::traits::ComplexField
+    + Copy
+    + Into<f64>
+    + PartialOrd
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + Send
+    + Sync
+{
+    /// Positive infinity.
+    const INFINITY: Self;
+    /// Rounds an f64 to this precision.
+    fn round_from(x: f64) -> Self;
+}
+
+impl Screen for f32 {
+    const INFINITY: Self = f32::INFINITY;
+    #[allow(clippy::cast_possible_truncation)]
+    fn round_from(x: f64) -> Self {
+        x as f32
+    }
+}
+
+impl Screen for f64 {
+    const INFINITY: Self = f64::INFINITY;
+    fn round_from(x: f64) -> Self {
+        x
+    }
+}
+
+/// Lanes of the vectorised column minimum.
+const LANES: usize = 8;
+
+/// The expanded value `‖p_i‖² − 2 p_i · q` of one product entry, in the screening precision.
+#[inline(always)]
+fn expanded<T: Screen>(p_norm: T, h: T) -> T {
+    p_norm - (h + h)
+}
+
+/// `min_i expanded(p_norm[i], h[i])` over a tile column, in `LANES` independent lanes so that
+/// it vectorises (the minimum does not depend on the order).
+fn column_min<T: Screen>(p_norm: &[T], h: &[T]) -> T {
+    let mut acc = [T::INFINITY; LANES];
+    let (p_body, p_tail) = p_norm.split_at(p_norm.len() - p_norm.len() % LANES);
+    let (h_body, h_tail) = h.split_at(p_body.len());
+    for (p, hh) in p_body.chunks_exact(LANES).zip(h_body.chunks_exact(LANES)) {
+        for l in 0..LANES {
+            let v = expanded(p[l], hh[l]);
+            acc[l] = if v < acc[l] { v } else { acc[l] };
+        }
+    }
+    for (&p, &hh) in p_tail.iter().zip(h_tail) {
+        let v = expanded(p, hh);
+        acc[0] = if v < acc[0] { v } else { acc[0] };
+    }
+    acc.into_iter().fold(T::INFINITY, |a, b| if b < a { b } else { a })
+}
+
+/// Calls `f(i, v)` for every `i` with `v = expanded(p_norm[i], h[i]) ≤ threshold` (and
+/// possibly a few more): chunks of `LANES` are tested with vectorisable comparisons and only
+/// the chunks holding such an entry are visited one by one.
+fn for_each_within<T: Screen>(p_norm: &[T], h: &[T], threshold: T, mut f: impl FnMut(usize, T)) {
+    let body = p_norm.len() - p_norm.len() % LANES;
+    for (c, (p, hh)) in p_norm[..body].chunks_exact(LANES).zip(h[..body].chunks_exact(LANES)).enumerate() {
+        let mut hit = false;
+        for l in 0..LANES {
+            hit |= expanded(p[l], hh[l]) <= threshold;
+        }
+        if hit {
+            for l in 0..LANES {
+                f(c * LANES + l, expanded(p[l], hh[l]));
+            }
+        }
+    }
+    for i in body..p_norm.len() {
+        f(i, expanded(p_norm[i], h[i]));
+    }
+}
+
+/// The tiled screening and exact selection, with the GEMM and the expanded values in precision
+/// `T` and the window `scale · (3 max‖p‖² + 2‖q‖²)`.
+///
+/// Each tile column is first reduced to its minimum expanded value (vectorised); only the
+/// columns whose minimum lies within the window of the query's running minimum are scanned
+/// again for candidates. Both passes compute the same values, so no candidate is missed.
+fn screen<T: Screen>(
     P: MatRef<'_, T>,
     Q: MatRef<'_, T>,
     p_rows: &[f64],
     q_rows: &[f64],
     bound_scale: f64,
-) -> Neighbors
-where
-    T: faer::traits::ComplexField + Copy + Into<f64> + Send + Sync,
-{
+) -> Neighbors {
     let (n, d) = P.shape();
     let m = Q.nrows();
     let p_norm: Vec<f64> = p_rows.chunks_exact(d).map(|r| r.iter().map(|x| x * x).sum()).collect();
     let p_max = p_norm.iter().fold(0.0_f64, |a, &b| a.max(b));
+    let p_norm: Vec<T> = p_norm.into_iter().map(T::round_from).collect();
     let n_tiles = m.div_ceil(TILE_QUERIES);
     let results: Vec<Vec<(u32, f64)>> = (0..n_tiles)
         .into_par_iter()
@@ -145,25 +232,28 @@ where
                     T::one_impl(),
                     Par::Seq,
                 );
+                let pn = &p_norm[i0..i0 + tp];
                 for j in 0..tq {
                     let col = Ht.rb().col(j).try_as_col_major().map(|c| c.as_slice());
                     let col = col.expect("a freshly allocated matrix is column-major");
                     let w = windows[j];
-                    let mut threshold = best[j] + w;
-                    for (i, &h) in col.iter().enumerate() {
-                        let v = p_norm[i0 + i] - 2.0 * h.into();
+                    let tile_min: f64 = column_min(pn, col).into();
+                    if tile_min > best[j] + w {
+                        continue;
+                    }
+                    let cand = &mut candidates[j];
+                    if tile_min < best[j] {
+                        best[j] = tile_min;
+                        cand.retain(|&(c, _)| c <= tile_min + w);
+                    }
+                    let threshold = best[j] + w;
+                    let thr = T::round_from(threshold);
+                    for_each_within(pn, col, thr, |i, v| {
+                        let v: f64 = v.into();
                         if v <= threshold {
-                            let cand = &mut candidates[j];
-                            if v < best[j] {
-                                best[j] = v;
-                                threshold = v + w;
-                                if cand.len() >= 8 {
-                                    cand.retain(|&(c, _)| c <= threshold);
-                                }
-                            }
                             cand.push((v, (i0 + i) as u32));
                         }
-                    }
+                    });
                 }
                 i0 += tp;
             }

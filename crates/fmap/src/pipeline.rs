@@ -30,8 +30,9 @@
 //!    at 50 × 50 the fit mixes direct and mirrored components on the hires michael pair
 //!    (ZoomOut error 0.308, flip rate 0.36), at 30 × 30 followed by ICP it does not (0.0135,
 //!    0.017), and every TOSCA family gains or stays (see `ARCHITECTURE.md`);
-//! 4. **icp** (on by default): orthogonal ICP at the size of the fit ([`crate::icp`], or
-//!    [`crate::icp_sampled`] on farthest-point samples);
+//! 4. **icp** (on by default): orthogonal ICP at the size of the fit, by default fast
+//!    ([`crate::icp_sampled`]: 2000 farthest-point samples of shape 2 as queries, every vertex
+//!    of shape 1 as candidate), or dense ([`crate::icp`]);
 //! 5. **zoomout** (on by default): from the leading `k0 × k0` block of the fitted (or ICP) map
 //!    up to `k_max × k_max` ([`crate::zoomout`], or [`crate::zoomout_sampled`] on
 //!    farthest-point samples);
@@ -157,10 +158,14 @@ pub struct PipelineConfig {
     /// ICP after the fit (default `Some`: 10 iterations); ZoomOut then starts from the ICP
     /// map. `None`: off.
     pub icp: Option<IcpConfig>,
-    /// Fast ICP ([`crate::icp_sampled`]) on this many Euclidean farthest-point samples of each
-    /// shape (default `None`: dense ICP on every vertex). Measured on the hires cat pair
-    /// (27,894 vertices): after dense ICP, ZoomOut ends at a mean error of 0.0345; after fast ICP
-    /// on 500 or 5000 samples, in a partly mirrored map (0.114, flip rate 0.23).
+    /// Fast ICP ([`crate::icp_sampled`]) with this many Euclidean farthest-point samples of
+    /// shape 2 as the queries and **every vertex of shape 1** as candidates (default
+    /// `Some(2000)`; `None`: dense ICP, every vertex of both shapes). The cost per iteration is
+    /// `O(s n1 k)` instead of `O(n2 n1 k)`. Measured (mean error after ZoomOut, dense → 2000
+    /// samples): hires cat 0.0331 → 0.0330, hires michael 0.0146 → 0.0143, ICP 6.2 s → 1.1 s and
+    /// 24 s → 2.2 s. Sampling shape 1 as well (as fast ZoomOut does) is not robust: with 500
+    /// samples of each shape the hires cat ends partly mirrored (0.112), and 500 queries are
+    /// too few even against every vertex (same error).
     pub icp_samples: Option<usize>,
     /// ZoomOut after the fit / ICP (default `Some`, k_fit → 100 in steps of 5: pyFM's
     /// `zoomout_refine(nit = 14, step = 5)` from 30). `None` keeps the fitted (or ICP) map.
@@ -202,7 +207,7 @@ impl Default for PipelineConfig {
                 ..FitConfig::default()
             },
             icp: Some(IcpConfig::default()),
-            icp_samples: None,
+            icp_samples: Some(2000),
             zoomout: Some(ZoomOutConfig { k_max: 100, step: 5, ..ZoomOutConfig::default() }),
             zoomout_k0: None,
             zoomout_samples: Some(500),
@@ -354,29 +359,27 @@ pub fn match_shapes(
     // prefix is the sampling with that count). Their time is counted in the first of the two
     // stages that runs.
     let t_samples = Instant::now();
+    // Fast ICP samples only shape 2; fast ZoomOut samples both.
     let wanted = |n: Option<usize>, on: bool| if on { n.unwrap_or(0) } else { 0 };
-    let n_fps = wanted(config.icp_samples, config.icp.is_some())
-        .max(wanted(config.zoomout_samples, config.zoomout.is_some()));
-    let samples = if n_fps > 0 {
-        let (s1, s2) = rayon::join(
-            || farthest_point_sampling(mesh1, n_fps, FpsMetric::Euclidean, 0),
-            || farthest_point_sampling(mesh2, n_fps, FpsMetric::Euclidean, 0),
-        );
-        Some((s1?, s2?))
-    } else {
-        None
+    let n_icp = wanted(config.icp_samples, config.icp.is_some());
+    let n_zoomout = wanted(config.zoomout_samples, config.zoomout.is_some());
+    let fps = |mesh: &TriMesh, n: usize| {
+        if n == 0 { Ok(Vec::new()) } else { farthest_point_sampling(mesh, n, FpsMetric::Euclidean, 0) }
     };
-    let prefix = |n: Option<usize>| match (&samples, n) {
-        (Some((s1, s2)), Some(n)) => Some((&s1[..n.min(s1.len())], &s2[..n.min(s2.len())])),
-        _ => None,
-    };
+    let (samples1, samples2) = rayon::join(|| fps(mesh1, n_zoomout), || fps(mesh2, n_icp.max(n_zoomout)));
+    let (samples1, samples2) = (samples1?, samples2?);
+    fn prefix(samples: &[u32], n: usize) -> &[u32] {
+        &samples[..n.min(samples.len())]
+    }
     let mut sampling = t_samples.elapsed().as_secs_f64();
     if let Some(icp_config) = &config.icp {
         progress.event(Event::Started(Stage::Icp));
         let t = Instant::now();
-        let (C_icp, T_icp, info) = match prefix(config.icp_samples) {
-            None => icp(&C, &b1, &b2, icp_config)?,
-            Some((s1, s2)) => icp_sampled(&C, &b1, &b2, s1, s2, icp_config)?,
+        let (C_icp, T_icp, info) = if n_icp > 0 {
+            let every1: Vec<u32> = (0..mesh1.n_vertices()).map(|v| v as u32).collect();
+            icp_sampled(&C, &b1, &b2, &every1, prefix(&samples2, n_icp), icp_config)?
+        } else {
+            icp(&C, &b1, &b2, icp_config)?
         };
         timings.icp = finish(progress, Stage::Icp, t) + std::mem::take(&mut sampling);
         C = C_icp.clone();
@@ -391,9 +394,11 @@ pub fn match_shapes(
         let t = Instant::now();
         let k0 = config.zoomout_k0.unwrap_or(C.k1().min(C.k2()));
         let start = C.truncated(k0, k0)?;
-        let (C_zo, T_zo, info) = match prefix(config.zoomout_samples) {
-            None => zoomout(&start, &b1, &b2, zo)?,
-            Some((s1, s2)) => zoomout_sampled(&start, &b1, &b2, s1, s2, zo)?,
+        let (C_zo, T_zo, info) = if n_zoomout > 0 {
+            let (s1, s2) = (prefix(&samples1, n_zoomout), prefix(&samples2, n_zoomout));
+            zoomout_sampled(&start, &b1, &b2, s1, s2, zo)?
+        } else {
+            zoomout(&start, &b1, &b2, zo)?
         };
         timings.zoomout = finish(progress, Stage::ZoomOut, t) + sampling;
         C = C_zo;

@@ -161,9 +161,10 @@ pub struct PipelineConfig {
     /// Fast ICP ([`crate::icp_sampled`]) with this many Euclidean farthest-point samples of
     /// shape 2 as the queries and **every vertex of shape 1** as candidates (default
     /// `Some(2000)`; `None`: dense ICP, every vertex of both shapes). The cost per iteration is
-    /// `O(s n1 k)` instead of `O(n2 n1 k)`. Measured (mean error after ZoomOut, dense → 2000
-    /// samples): hires cat 0.0331 → 0.0330, hires michael 0.0146 → 0.0143, ICP 6.2 s → 1.1 s and
-    /// 24 s → 2.2 s. Sampling shape 1 as well (as fast ZoomOut does) is not robust: with 500
+    /// `O(s n1 k)` instead of `O(n2 n1 k)`. Measured (mean error after ZoomOut with heat
+    /// geodesics, dense → 2000 samples): hires cat 0.0331 → 0.0330, hires michael 0.0146 →
+    /// 0.0151; the ICP stage (final dense point map included) 6.2 s → 1.1 s and 24 s → 2.5 s on
+    /// two threads. The extended verify (exact geodesics) moves by at most 0.0005 per family. Sampling shape 1 as well (as fast ZoomOut does) is not robust: with 500
     /// samples of each shape the hires cat ends partly mirrored (0.112), and 500 queries are
     /// too few even against every vertex (same error).
     pub icp_samples: Option<usize>,

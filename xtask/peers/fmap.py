@@ -15,7 +15,11 @@ Settings matched to opsurf's `match_shapes` defaults (crates/fmap/src/pipeline.r
   `opsurf match` default);
 * init p2p: FM_to_p2p (standard, kd-tree); ICP: icp_refine(nit = 10); ZoomOut from the ICP map:
   zoomout_refine(FM_icp, nit = 14, step = 5): 30 -> 100 (dense, where opsurf samples 500
-  points), then the p2p map at 100.
+  points), then the p2p map at 100;
+* the gorilla/human family (non-isometric) follows opsurf's `PipelineConfig::non_isometric`
+  (`opsurf match --preset non-isometric`) instead: K = (50, 50) and ZoomOut from the fitted map,
+  50 -> 100 (nit = 10, step = 5); ICP from the fit is still run and scored, but ZoomOut does not
+  start from it.
 
 Pairs (from --shared): TOSCA remeshed cat and centaur pairs of test_pairs.txt (the first
 --pairs-per-family of each, default 2), TOSCA hires cat0 -> cat1 and michael11 -> michael12
@@ -53,6 +57,13 @@ K_FIT = 30
 DESCR_STEP = 5
 N_DESCR = 100
 ZO_NIT, ZO_STEP = 14, 5
+# (k_fit, ZoomOut starts from the ICP map) per family; the others use (K_FIT, True).
+SCHEDULES = {"gorilla_human": (50, False)}
+K_FINAL = K_FIT + ZO_NIT * ZO_STEP
+
+
+def schedule(family):
+    return SCHEDULES.get(family, (K_FIT, True))
 
 
 def families(shared, per_family, hires, gorilla_pairs=8):
@@ -87,7 +98,7 @@ def families(shared, per_family, hires, gorilla_pairs=8):
 VARIANTS = {"off": 0.0, "on": 1.0}  # w_orient
 
 
-def run_pair(TriMesh, FunctionalMapping, path_s, path_t, variants):
+def run_pair(TriMesh, FunctionalMapping, path_s, path_t, variants, k_fit=K_FIT, zoomout_from_icp=True):
     """The pipeline on one pair, one preprocessing shared by the variants; returns
     {variant: (timings, maps)} (each variant's timings include the shared preprocessing)."""
     t0 = time.perf_counter()
@@ -103,7 +114,7 @@ def run_pair(TriMesh, FunctionalMapping, path_s, path_t, variants):
     for var in variants:
         t = {"load": t_load, "preprocess": t_pre}
         t0 = time.perf_counter()
-        model.fit(K=(K_FIT, K_FIT), w_descr=1e-1, w_lap=1e-3, w_dcomm=1, w_orient=VARIANTS[var],
+        model.fit(K=(k_fit, k_fit), w_descr=1e-1, w_lap=1e-3, w_dcomm=1, w_orient=VARIANTS[var],
                   use_resolvent_laplacian=False, normalize_weights=False)
         t["fit"] = time.perf_counter() - t0
         FM_init = model.FM_12.copy()
@@ -115,7 +126,8 @@ def run_pair(TriMesh, FunctionalMapping, path_s, path_t, variants):
         p2p_icp = model.get_p2p(FM_icp)
         t["icp"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        FM_zo = model.zoomout_refine(FM_icp, nit=ZO_NIT, step=ZO_STEP)
+        start = FM_icp if zoomout_from_icp else FM_init
+        FM_zo = model.zoomout_refine(start, nit=(K_FINAL - k_fit) // ZO_STEP, step=ZO_STEP)
         p2p_zo = model.get_p2p(FM_zo)
         t["zoomout"] = time.perf_counter() - t0
         # The pipeline opsurf runs by default: preprocess, fit, init p2p, ICP, ZoomOut.
@@ -175,11 +187,15 @@ def main():
                       settings=dict(k_process=K_PROCESS, k_fit=K_FIT, n_descr=N_DESCR, subsample_step=DESCR_STEP, w_descr=0.1, w_lap=1e-3,
                                     w_dcomm=1, w_orient=VARIANTS, laplacian_mask="squared difference",
                                     normalize_weights=False,
-                                    zoomout=f"{K_FIT}->{K_FIT + ZO_NIT * ZO_STEP} step {ZO_STEP}", icp_nit=10),
+                                    zoomout=f"{K_FIT}->{K_FINAL} step {ZO_STEP} from the ICP map", icp_nit=10,
+                                    schedules={f: dict(k_fit=k, zoomout=f"{k}->{K_FINAL} step {ZO_STEP} from the "
+                                                       + ("ICP map" if i else "fitted map"))
+                                               for f, (k, i) in SCHEDULES.items()}),
                       pairs=[])
         variants = [v.strip() for v in args.variants.split(",") if v.strip() in VARIANTS]
         for fam, s, tname, ps, pt in families(args.shared, args.pairs_per_family, not args.no_hires, args.gorilla_pairs):
-            runs = run_pair(TriMesh, FunctionalMapping, ps, pt, variants)
+            k_fit, from_icp = schedule(fam)
+            runs = run_pair(TriMesh, FunctionalMapping, ps, pt, variants, k_fit, from_icp)
             for var in variants:
                 t, maps = runs[var]
                 files = {}
@@ -190,7 +206,8 @@ def main():
                 log(f"peers: pyFM {fam} {s} -> {tname} (orientation {var}): "
                     + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
                 record["pairs"].append(dict(family=fam, source=s, target=tname, variant=var, source_path=ps,
-                                            target_path=pt, timings=t, maps=files))
+                                            target_path=pt, timings=t, maps=files, k_fit=k_fit,
+                                            zoomout_from="icp" if from_icp else "fit"))
                 with open(os.path.join(workdir, "pyfm.json"), "w") as f:
                     json.dump(record, f, indent=1)
     json.dump(out, sys.stdout, indent=1)

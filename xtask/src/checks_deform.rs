@@ -351,8 +351,10 @@ fn transfers(cat: &Sequence, lion: &Sequence, map: &[u32], out_dir: &Path) -> Re
     let C_induced = Mat::from_fn(k, k, |a, b| {
         (0..map.len()).map(|i| APhi[(i, a)] * PhiM[(map[i] as usize, b)]).sum::<f64>()
     });
-    // opsurf: the pipeline between the rest shapes (cat = shape 1, lion = shape 2: C_12 = C_MN).
-    let res = match_shapes(&cat.reference, &lion.reference, &PipelineConfig::default(), &mut NoProgress)?;
+    // opsurf: the pipeline between the rest shapes (cat = shape 1, lion = shape 2: C_12 = C_MN),
+    // with the settings for shapes of different species (`opsurf transfer`'s default).
+    let res =
+        match_shapes(&cat.reference, &lion.reference, &PipelineConfig::non_isometric(), &mut NoProgress)?;
     let C_pipe = res.C_12.C_12().submatrix(0, 0, k, k).to_owned();
     let maps = [
         ("induced", PhiM.to_owned(), bN.Phi().to_owned(), C_induced),

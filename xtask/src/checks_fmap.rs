@@ -28,7 +28,9 @@
 //!
 //! * TOSCA remeshed `cat0` matched to itself: the identity point map and `C_12 = I`;
 //! * per family, opsurf's default pipeline (WKS, descriptor + Laplacian + commutativity +
-//!   orientation fit at 30 × 30, fast ICP, fast ZoomOut 30 → 100): mean ZoomOut error below a threshold, ZoomOut no
+//!   orientation fit at 30 × 30, fast ICP, fast ZoomOut 30 → 100; on the gorilla/human pairs
+//!   `PipelineConfig::non_isometric`: fit at 50 × 50, ZoomOut 50 → 100 from it, no ICP, and pyFM
+//!   with the same schedule): mean ZoomOut error below a threshold, ZoomOut no
 //!   worse than its initialisation, flip rate of the final map below a threshold on the
 //!   symmetric families; and, when recorded, the family's mean ZoomOut error at most that of
 //!   pyFM's better variant on the family (orientation term on or off, the other settings the
@@ -255,8 +257,15 @@ struct OpsurfPair {
     flip_without_orientation: Option<f64>,
 }
 
-fn run_opsurf(pair: &Loaded, without_orientation: bool) -> Result<OpsurfPair> {
-    let config = PipelineConfig::default();
+/// The pipeline settings of a family: [`PipelineConfig::non_isometric`] for the gorilla/human
+/// pairs (shapes of different species), the defaults otherwise; `xtask/peers/fmap.py` runs
+/// pyFM with the same schedules.
+fn family_config(family: &str) -> PipelineConfig {
+    if family == "gorilla_human" { PipelineConfig::non_isometric() } else { PipelineConfig::default() }
+}
+
+fn run_opsurf(pair: &Loaded, family: &str, without_orientation: bool) -> Result<OpsurfPair> {
+    let config = family_config(family);
     let r = match_shapes(&pair.target, &pair.source, &config, &mut NoProgress)?;
     let (A1, A2) = (mass(&pair.target, MassKind::Lumped), mass(&pair.source, MassKind::Lumped));
     let b1 = ShapeBasis::from_basis(&r.basis1, A1.as_ref())?;
@@ -323,8 +332,9 @@ struct PyfmPair {
     seconds: BTreeMap<String, f64>,
 }
 
-/// `cargo xtask fmap-record-pyfm`: evaluates the pyFM maps of the last peer run and writes
-/// [`RESULTS_FILE`].
+/// `cargo xtask fmap-record-pyfm`: evaluates the pyFM maps of the last peer run and merges them
+/// into [`RESULTS_FILE`]: an evaluated pair replaces the recorded entry of the same family,
+/// pair and variant; the other recorded entries stay (so one family can be re-run alone).
 pub(crate) fn record_pyfm() -> Result<()> {
     let shared =
         crate::shared::shared_dir().context("no shared data directory (../shared or $OPSURF_SHARED)")?;
@@ -395,6 +405,14 @@ pub(crate) fn record_pyfm() -> Result<()> {
         );
         out.push(p);
     }
+    let mut merged: Vec<PyfmPair> = load_results().map(|r| r.pairs).unwrap_or_default();
+    merged.retain(|old| {
+        !out.iter().any(|new| {
+            (&new.family, &new.source, &new.target, &new.variant)
+                == (&old.family, &old.source, &old.target, &old.variant)
+        })
+    });
+    merged.extend(out);
     let results = PyfmResults {
         peer: "pyFM".to_owned(),
         version: record["version"].as_str().unwrap_or("unknown").to_owned(),
@@ -404,7 +422,7 @@ pub(crate) fn record_pyfm() -> Result<()> {
             "opsurf's evaluator (xtask/src/checks_fmap.rs): heat-method geodesics on the target, sqrt(area)-normalised, \
              {EVAL_ROWS} strided .vts rows ({EVAL_ROWS_HIRES} identity rows on hires); flip rate against the mirrored truth"
         ),
-        pairs: out,
+        pairs: merged,
     };
     let path = crate::shared::workspace_root().join(RESULTS_FILE);
     std::fs::write(&path, serde_json::to_string_pretty(&results)? + "\n")?;
@@ -488,7 +506,7 @@ fn family_checks(shared: &Path) -> Result<Vec<Check>> {
     for pair in pairs(shared, VERIFY_PER_FAMILY, true, VERIFY_GORILLA)? {
         let loaded = Loaded::new(&pair)?;
         let first = !families.contains_key(&pair.family);
-        let r = run_opsurf(&loaded, first && pair.family != "gorilla_human")
+        let r = run_opsurf(&loaded, &pair.family, first && pair.family != "gorilla_human")
             .with_context(|| format!("{} → {}", pair.source, pair.target))?;
         let f = families.entry(pair.family.clone()).or_default();
         f.pairs.push(format!("{}→{}", pair.source, pair.target));

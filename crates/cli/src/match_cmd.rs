@@ -5,7 +5,9 @@
 //! left/right-symmetric shapes are often matched to their mirror image), 10 fast ICP iterations
 //! (2000 farthest-point samples of SOURCE against every TARGET vertex; `--icp-samples 0`: dense,
 //! `--no-icp` skips them), and fast
-//! ZoomOut to `--k` (100) on 500 samples (`--zoomout-samples 0`: dense).
+//! ZoomOut to `--k` (100) on 500 samples (`--zoomout-samples 0`: dense). These are the
+//! `isometric` settings; `--preset non-isometric` (shapes of different species) fits at 50 × 50
+//! and runs ZoomOut without ICP.
 //! Every stage runs on unit-area copies of the shapes, so the result does not depend on the
 //! units of the files; `fmap.txt` is expressed in the bases of the meshes as given.
 //!
@@ -49,7 +51,7 @@ use clap::Args;
 use faer::Mat;
 use opsurf_fem_operators::{MassKind, mass};
 use opsurf_fmap::{
-    Event, FitConfig, FunctionalMap, IcpConfig, MatchResult, P2pMethod, PipelineConfig, PointMap, ShapeBasis,
+    Event, FitConfig, FunctionalMap, MatchResult, P2pMethod, PipelineConfig, PointMap, ShapeBasis,
     ZoomOutConfig, match_shapes, p2p_to_fmap, reverse_point_map,
 };
 use opsurf_learning::{MatchOptions, Model, Refinement, match_with_model};
@@ -78,9 +80,14 @@ pub(crate) struct MatchArgs {
     /// functions.
     #[arg(short, long, default_value_t = 100)]
     k: usize,
-    /// Size of the estimated map (k-fit × k-fit).
-    #[arg(long, default_value_t = 30)]
-    k_fit: usize,
+    /// The settings to start from: `isometric` (the default: fit 30 × 30, ICP, ZoomOut) or
+    /// `non-isometric` (shapes of different species, e.g. gorilla ↔ human: fit 50 × 50 and
+    /// ZoomOut without ICP; see `PipelineConfig::non_isometric`). The options below override it.
+    #[arg(long, value_enum, default_value_t = Preset::Isometric)]
+    preset: Preset,
+    /// Size of the estimated map (k-fit × k-fit; default from --preset: 30 or 50).
+    #[arg(long)]
+    k_fit: Option<usize>,
     /// ZoomOut growth per iteration.
     #[arg(long, default_value_t = 5)]
     zoomout_step: usize,
@@ -136,6 +143,32 @@ pub(crate) struct MatchArgs {
     /// Print report.json to stdout (and nothing else).
     #[arg(long)]
     json: bool,
+}
+
+/// The pipeline presets of `--preset`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum Preset {
+    /// [`PipelineConfig::default`].
+    Isometric,
+    /// [`PipelineConfig::non_isometric`].
+    NonIsometric,
+}
+
+impl Preset {
+    /// The library configuration of the preset.
+    pub(crate) fn config(self) -> PipelineConfig {
+        match self {
+            Self::Isometric => PipelineConfig::default(),
+            Self::NonIsometric => PipelineConfig::non_isometric(),
+        }
+    }
+}
+
+impl MatchArgs {
+    /// `--k-fit`, or the preset's fit size.
+    fn k_fit(&self) -> usize {
+        self.k_fit.unwrap_or(self.preset.config().fit.k1)
+    }
 }
 
 /// Up axis of the renders.
@@ -289,14 +322,14 @@ fn check_args(args: &MatchArgs) -> Result<()> {
     if args.threads == 0 {
         bail!("--threads must be at least 1");
     }
-    if args.k_fit < 2 {
+    if args.k_fit() < 2 {
         bail!("--k-fit must be at least 2");
     }
     if args.k < 2 {
         bail!("--k must be at least 2");
     }
-    if args.model.is_none() && !args.no_zoomout && args.k < args.k_fit {
-        bail!("--k {} must be at least --k-fit {} (ZoomOut grows the map)", args.k, args.k_fit);
+    if args.model.is_none() && !args.no_zoomout && args.k < args.k_fit() {
+        bail!("--k {} must be at least --k-fit {} (ZoomOut grows the map)", args.k, args.k_fit());
     }
     if args.zoomout_step == 0 {
         bail!("--zoomout-step must be at least 1");
@@ -324,16 +357,17 @@ fn check_args(args: &MatchArgs) -> Result<()> {
 }
 
 fn pipeline_config(args: &MatchArgs) -> PipelineConfig {
-    let k_final = if args.no_zoomout { args.k_fit } else { args.k };
-    let k_basis = k_final.max(args.k_fit);
-    let defaults = PipelineConfig::default();
+    let k_fit = args.k_fit();
+    let k_final = if args.no_zoomout { k_fit } else { args.k };
+    let k_basis = k_final.max(k_fit);
+    let defaults = args.preset.config();
     PipelineConfig {
         k_basis,
         n_descriptors: args.n_descriptors,
         descriptor_k: k_basis,
         fit: FitConfig {
-            k1: args.k_fit,
-            k2: args.k_fit,
+            k1: k_fit,
+            k2: k_fit,
             descriptor_weight: args.descriptor_weight,
             laplacian_weight: args.laplacian_weight,
             descriptor_commutativity_weight: args.commutativity_weight,
@@ -341,7 +375,7 @@ fn pipeline_config(args: &MatchArgs) -> PipelineConfig {
             operator_stride: args.operator_stride,
             ..defaults.fit
         },
-        icp: (!args.no_icp).then(IcpConfig::default),
+        icp: if args.no_icp { None } else { defaults.icp },
         zoomout: (!args.no_zoomout).then_some(ZoomOutConfig {
             k_max: args.k,
             step: args.zoomout_step,
@@ -412,7 +446,8 @@ fn pipeline_outcome(
     let t = &info.timings;
     let settings = json!({
         "k_basis": result.basis1.k(),
-        "k_fit": args.k_fit,
+        "preset": format!("{:?}", args.preset),
+        "k_fit": args.k_fit(),
         "k_final": result.C_12.k1(),
         "unit_area_normalization": config.normalize_area,
         "descriptors": "WKS (pyFM mesh_WKS sampling, band-sum scaled, A-normalised)",
@@ -431,7 +466,7 @@ fn pipeline_outcome(
         "orientation_weight_used": info.fit.orientation_weight_used,
         "icp": info.icp.is_some(),
         "zoomout": info.zoomout.is_some(),
-        "zoomout_k0": config.zoomout_k0.unwrap_or(args.k_fit),
+        "zoomout_k0": config.zoomout_k0.unwrap_or(args.k_fit()),
         "zoomout_step": args.zoomout_step,
         "zoomout_samples": config.zoomout_samples,
         "icp_samples": config.icp_samples,

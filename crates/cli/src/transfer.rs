@@ -7,12 +7,13 @@
 //! perturbations of C; `--conjugation pseudo-inverse` gives `C D_M C⁺`), and the target step
 //! is recovered at the current target geometry in the first q eigenfunctions per coordinate
 //! (default; `--recovery field` recovers the full field by matrix-free CG instead). C is either computed by the opsurf functional-map pipeline between
-//! the rest shapes (`opsurf match` defaults; the default when the vertex counts differ, or with
-//! `--fmap`), or induced by a vertex map (`--map`, one 0-based source vertex per target vertex,
+//! the rest shapes (`opsurf match --preset non-isometric` by default, `--preset`; the default when the vertex
+//! counts differ, or with `--fmap`), or induced by a vertex map (`--map`, one 0-based source vertex per target vertex,
 //! e.g. `lion2cat.txt`: `C = Φ_Nᵀ A_N Π_NM Φ_M`), which is used only to build C; with `--expected`
 //! the result is compared (Procrustes RMS / √area) with a ground-truth pose, and `--render`
 //! writes a side-by-side PNG (source pose, transferred, expected).
 
+use crate::match_cmd::Preset;
 use crate::progress::Spinner;
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -47,6 +48,12 @@ pub(crate) struct TransferArgs {
     /// Compute the functional map with the opsurf pipeline even when the vertex counts agree.
     #[arg(long, conflicts_with = "map")]
     fmap: bool,
+    /// The pipeline settings of that map (as `opsurf match --preset`). Default
+    /// `non-isometric`: transfer is usually between different shapes, and on the Sumner
+    /// cat → lion pair its map has half the geodesic error of the isometric settings' (0.188
+    /// against 0.383).
+    #[arg(long, value_enum, default_value_t = Preset::NonIsometric)]
+    preset: Preset,
     /// Basis size on the source and on the target (the operators are k × k).
     #[arg(long, default_value_t = 100)]
     k: usize,
@@ -138,9 +145,9 @@ fn read_map(path: &PathBuf, n_target: usize, n_source: usize) -> Result<Vec<usiz
 pub(crate) enum MapSource<'a> {
     /// Induced by a target → source vertex map: `C = Φ_Nᵀ A_N Π_NM Φ_M` (Galerkin bases).
     Vertices(&'a [usize]),
-    /// Computed by the opsurf functional-map pipeline (`opsurf match` defaults: WKS, fit,
-    /// ZoomOut to `k_basis`) between the rest shapes; no pointwise input.
-    Pipeline,
+    /// Computed by the opsurf functional-map pipeline (`opsurf match` with this preset: WKS,
+    /// fit, ZoomOut to `k_basis`) between the rest shapes; no pointwise input.
+    Pipeline(Preset),
 }
 
 /// The bases and the functional map a transfer runs on.
@@ -182,10 +189,10 @@ pub(crate) fn map_and_bases(
                 description: "induced by the vertex map".into(),
             })
         }
-        MapSource::Pipeline => {
+        MapSource::Pipeline(preset) => {
             let config = PipelineConfig {
                 k_basis: k.max(100).min(source_rest.n_vertices().min(target_rest.n_vertices()) - 1),
-                ..PipelineConfig::default()
+                ..preset.config()
             };
             let res = match_shapes(source_rest, target_rest, &config, &mut NoProgress)
                 .context("functional map between the rest shapes")?;
@@ -197,7 +204,7 @@ pub(crate) fn map_and_bases(
                 Phi_M: res.basis1.Phi().subcols(0, k).to_owned(),
                 Phi_N: res.basis2.Phi().subcols(0, k).to_owned(),
                 C: C.submatrix(0, 0, k, k).to_owned(),
-                description: format!("opsurf fmap pipeline (WKS fit, ZoomOut to {})", C.nrows()),
+                description: format!("opsurf fmap pipeline ({preset:?} preset, ZoomOut to {})", C.nrows()),
             })
         }
     }
@@ -305,13 +312,13 @@ pub(crate) fn run(args: &TransferArgs, quiet: bool) -> Result<()> {
     let started = std::time::Instant::now();
     let source = match &vertex_map {
         Some(v) => MapSource::Vertices(v),
-        None => MapSource::Pipeline,
+        None => MapSource::Pipeline(args.preset),
     };
     let spinner = Spinner::new(
         quiet,
         match source {
             MapSource::Vertices(_) => format!("transfer: bases (k = {})", args.k),
-            MapSource::Pipeline => format!("transfer: functional map (opsurf match, k = {})", args.k),
+            MapSource::Pipeline(_) => format!("transfer: functional map (opsurf match, k = {})", args.k),
         },
     );
     let bases = map_and_bases(&m, &n, &source, args.k)?;

@@ -143,6 +143,35 @@ fn mesh_matched_to_itself_gives_the_identity() {
 }
 
 #[test]
+fn the_non_isometric_preset_fits_at_50_without_icp_and_options_override_it() {
+    let dir = scratch("match_preset");
+    let pair = dir.join("pair");
+    make_pair(&pair, "3", "0.3", "2");
+    let mesh = pair.join("source.off");
+    for (extra, k_fit) in [(&[][..], 50), (&["--k-fit", "40"][..], 40)] {
+        let res = dir.join(format!("res{k_fit}"));
+        let mut args = vec!["--quiet", "match", s(&mesh), s(&mesh), "--out", s(&res), "--gt", "identity"];
+        args.extend_from_slice(&["--preset", "non-isometric"]);
+        args.extend_from_slice(extra);
+        let out = opsurf(&args);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let map = read_indices(&res.join("map.txt"));
+        assert!(map.iter().enumerate().all(|(i, &t)| t as usize == i), "not the identity");
+        let r = report(&res);
+        assert_eq!(r["settings"]["preset"].as_str(), Some("NonIsometric"));
+        assert_eq!(r["settings"]["k_fit"].as_u64(), Some(k_fit));
+        assert_eq!(r["settings"]["icp"].as_bool(), Some(false));
+        let stages: Vec<&str> = r["errors"]["stages"]
+            .as_array()
+            .expect("stages")
+            .iter()
+            .map(|s| s["stage"].as_str().expect("name"))
+            .collect();
+        assert_eq!(stages, ["init", "zoomout"]);
+    }
+}
+
+#[test]
 fn twisted_copy_is_matched_and_eval_agrees_with_the_report() {
     let dir = scratch("match_twisted");
     let pair = dir.join("pair");

@@ -220,6 +220,23 @@ impl Default for PipelineConfig {
 }
 
 impl PipelineConfig {
+    /// The settings for shapes that are far from isometric (different species: cat ↔ lion,
+    /// gorilla ↔ human): the fit at 50 × 50 and fast ZoomOut 50 → 100 straight from it, without
+    /// ICP; otherwise as [`PipelineConfig::default`].
+    ///
+    /// No one setting serves both kinds of pairs. Mean geodesic error after ZoomOut (heat
+    /// geodesics), default → this preset: hires michael 0.015 → 0.31 and hires cat 0.033 →
+    /// 0.035 (isometric: the larger fit mixes direct and mirrored parts, which ICP at 30
+    /// avoids); lion → cat (Sumner, `lion2cat`) 0.383 → 0.188, gorilla → man/woman 0.662 /
+    /// 0.644 / 0.625 / 0.618 → 0.576 / 0.567 / 0.616 / 0.526 (ICP's orthogonal projection
+    /// assumes an isometry). A random map scores about
+    /// 0.66 on the gorilla pairs, so those maps remain poor.
+    #[must_use]
+    pub fn non_isometric() -> Self {
+        let defaults = Self::default();
+        Self { fit: FitConfig { k1: 50, k2: 50, ..defaults.fit }, icp: None, ..defaults }
+    }
+
     /// The descriptor + Laplacian-commutativity energy only (pyFM's `fit(w_dcomm = 0)` at 50 × 50,
     /// solved by the per-row closed form), no ICP and dense ZoomOut; otherwise as
     /// [`PipelineConfig::default`].

@@ -179,10 +179,17 @@ fn global(c: &mut Criterion) {
                 lm: LmOptions { max_iterations: 3, max_cg: 30, ..GlobalOptions::default().lm },
                 ..GlobalOptions::default()
             };
-            // Checksum: the energy decreases.
-            let r = reconstruct(&topo, M.positions(), &terms, &opts, &mut |_, _, _, _, _| {})
+            // Checksum outside the timed loop: the energy decreases within 12 iterations (the
+            // first steps can all be rejected: at k = 40 on 2562 vertices the first 3 are,
+            // and 12 take the cost from 0.094 to 6e-5).
+            let checked = GlobalOptions { lm: LmOptions { max_iterations: 12, ..opts.lm }, ..opts.clone() };
+            let r = reconstruct(&topo, M.positions(), &terms, &checked, &mut |_, _, _, _, _| {})
                 .expect("reconstruct");
-            assert!(r.levels[0].lm.final_cost < r.levels[0].lm.initial_cost);
+            assert!(
+                r.levels[0].lm.final_cost < r.levels[0].lm.initial_cost,
+                "reconstruct_k{k}/{n}: the energy did not decrease: {:?}",
+                r.levels[0].lm
+            );
             group.bench_with_input(BenchmarkId::new(format!("reconstruct_k{k}"), n), &(), |b, ()| {
                 b.iter(|| {
                     let r = reconstruct(&topo, M.positions(), &terms, &opts, &mut |_, _, _, _, _| {})

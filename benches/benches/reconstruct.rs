@@ -67,10 +67,15 @@ fn full_basis(c: &mut Criterion) {
         .expect("lengths");
         let ea = max_rel(&ra.areas, &topo.areas(target.positions()));
         let el = max_rel(&rl.squared_lengths, &topo.squared_lengths(target.positions()));
-        // On the regular benchmark torus the recovery is far less accurate than on the pose
-        // sequences (measured 7.3e-5 for areas and 3.7e-6 for lengths at 5k, against ≤ 1e-9 in
-        // verify): a known, uninvestigated limitation. The bench guards against gross breakage only.
+        // The regular benchmark torus (every vertex degree 6, faces 2-colourable) has one null
+        // direction of the area system, completed by the prior: its areas are off by 7.3e-5 at
+        // 5k (and its lengths, built on them, by 3.1e-6), against ≤ 1e-9 on the pose
+        // sequences. The bench guards against gross breakage only.
         assert!(ea < 1e-3 && el < 1e-3, "{name}: recovery errors {ea:e} {el:e}");
+        eprintln!(
+            "benches/reconstruct {name}: area error {ea:.1e} (local solve: {}, null directions {}), length error {el:.1e}",
+            ra.info.local, ra.info.null_dim
+        );
         group.bench_with_input(BenchmarkId::new("recover_areas", &name), &(), |b, ()| {
             b.iter(|| {
                 let r =

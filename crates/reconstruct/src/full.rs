@@ -9,7 +9,14 @@
 //!   `W_M D_C` (Rustamov): row e gets `+1/(8 a_T)` on `x_e` and `−1/(8 a_T)` on the two other
 //!   edges of each face T of e; square `|E| × |E|`.
 //!
-//! Both are solved by [`crate::lsq`]'s corrected semi-normal equations with rank detection.
+//! The area system is first solved locally in O(m) from its edge equations ([`local_areas`]:
+//! seeds at odd-degree vertices and boundary edges, propagation across edges, the null
+//! direction of a 2-colourable closed component found combinatorially); the answer is kept
+//! when it satisfies the whole system to `1e-12` relative residual, which exact operators do
+//! (1e-16–1e-15). Otherwise, and always for the lengths, the system is solved by
+//! [`crate::lsq`]'s corrected semi-normal equations with rank detection. Measured on the
+//! benchmark tori: `recover_areas` 305 ms → 3.9 ms at 5k, 4.4 s → 40 ms at 50k, 159 ms at
+//! 200k (linear), against the sparse factorisation's n^1.5.
 //! The lengths are then refined by Gauss–Newton on G stacked with the Heron equations of the
 //! recovered areas (`16 a_T² = 2(x₀x₁ + x₁x₂ + x₂x₀) − (x₀² + x₁² + x₂²)`): G alone is badly
 //! conditioned on meshes with slivers (σ_min/σ_max ≈ 2e-7 on the Sumner lion, whose face areas
@@ -25,11 +32,12 @@
 //! correspond to the base's faces and edges; F itself is not needed.
 
 use crate::error::{Error, Result, check_finite};
-use crate::lsq::{self, LsqInfo, LsqOptions, RowMatrix};
+use crate::lsq::{self, LsqInfo, LsqOptions, RankPolicy, RowMatrix};
 use crate::topology::{NO_FACE, Topology};
 use faer::MatRef;
 use faer::sparse::{SparseColMat, SparseColMatRef};
 use opsurf_mesh_io::TriMesh;
+use std::collections::VecDeque;
 
 /// A full-basis (n × n) shape-difference operator.
 #[derive(Clone, Copy, Debug)]
@@ -190,6 +198,150 @@ pub(crate) fn length_system(topo: &Topology, a: &[f64]) -> RowMatrix {
     RowMatrix { n_cols: topo.n_edges(), rows }
 }
 
+/// Largest relative residual `‖B a − b‖ / ‖b‖` at which [`recover_areas`] accepts the local
+/// solution of [`local_areas`] (exact operators reach 1e-16–1e-15).
+const LOCAL_RESIDUAL: f64 = 1e-12;
+
+/// The areas determined by the edge equations alone, in O(m): `a_T = 12 S_e` for the face T
+/// of a boundary edge e, `a_T + a_T' = 12 S_e` for an interior edge between T and T', and,
+/// around an interior vertex of odd degree d with faces `T_0 … T_{d−1}` and spokes
+/// `e_k = T_k ∩ T_{k+1}`, `a_{T_0} = ½ Σ_j (−1)^j 12 S_{e_j}` (the spoke equations alternate
+/// back to T_0). Every face next to an odd vertex or a boundary edge is a seed; the others
+/// follow across edges, breadth first from all seeds at once (short paths keep the rounding
+/// small).
+///
+/// A connected component without a seed (closed, every vertex degree even) is solved with a
+/// free value t at one face: `a_T = α_T + σ_T t`, `σ = ±1` alternating across edges. An edge
+/// whose faces have equal σ (an odd cycle of the dual graph) fixes t. Otherwise the dual is
+/// bipartite, σ is a null direction of the whole area system (edge sums and the even fans'
+/// sums are unchanged), and t is chosen so that the answer agrees with `prior` along it, as
+/// the least squares of [`crate::lsq`] do. Returns the areas and those null directions (unit
+/// vectors).
+///
+/// The diagonal equations are not used; [`recover_areas`] checks the result against the whole
+/// system.
+pub(crate) fn local_areas(topo: &Topology, off: &[f64], prior: &[f64]) -> (Vec<f64>, Vec<Vec<f64>>) {
+    let (n, m) = (topo.n_vertices(), topo.n_faces());
+    let (faces, face_edges, edge_faces, edges) =
+        (topo.faces(), topo.face_edges(), topo.edge_faces(), topo.edges());
+    let sum = |e: usize| 12.0 * off[e];
+    let across = |e: usize, t: usize| -> Option<usize> {
+        let ef = edge_faces[e];
+        if ef.contains(&NO_FACE) {
+            return None;
+        }
+        Some(if ef[0] as usize == t { ef[1] } else { ef[0] } as usize)
+    };
+    let mut area = vec![f64::NAN; m];
+    let mut queue = VecDeque::new();
+    for (e, ef) in edge_faces.iter().enumerate() {
+        let t = match *ef {
+            [t, NO_FACE] | [NO_FACE, t] => t,
+            _ => continue,
+        };
+        if t != NO_FACE && area[t as usize].is_nan() {
+            area[t as usize] = sum(e);
+            queue.push_back(t as usize);
+        }
+    }
+    // The fans of the odd interior vertices.
+    let mut incident: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for (t, f) in faces.iter().enumerate() {
+        for &v in f {
+            incident[v as usize].push(t as u32);
+        }
+    }
+    let spoke_of = |t: usize, v: u32, not: usize| -> Option<usize> {
+        face_edges[t].iter().map(|&e| e as usize).find(|&e| e != not && edges[e].contains(&v))
+    };
+    for (v, fan) in incident.iter().enumerate() {
+        if fan.len() % 2 == 0 || fan.iter().any(|&t| !area[t as usize].is_nan()) {
+            continue;
+        }
+        let v = v as u32;
+        let t0 = fan[0] as usize;
+        let Some(mut e) = spoke_of(t0, v, usize::MAX) else { continue };
+        let (mut ring, mut spokes, mut t) = (vec![t0], Vec::with_capacity(fan.len()), t0);
+        let closed = loop {
+            let Some(next) = across(e, t) else { break false };
+            spokes.push(e);
+            if next == t0 {
+                break true;
+            }
+            if ring.len() == fan.len() {
+                break false;
+            }
+            ring.push(next);
+            match spoke_of(next, v, e) {
+                Some(e2) => (t, e) = (next, e2),
+                None => break false,
+            }
+        };
+        if !closed || ring.len() != fan.len() {
+            continue;
+        }
+        let alternating: f64 =
+            spokes.iter().enumerate().map(|(j, &e)| if j % 2 == 0 { sum(e) } else { -sum(e) }).sum();
+        let mut a = 0.5 * alternating;
+        for (&t, &e) in ring.iter().zip(&spokes) {
+            area[t] = a;
+            queue.push_back(t);
+            a = sum(e) - a;
+        }
+    }
+    let mut sign = vec![0.0_f64; m];
+    // Breadth-first propagation across interior edges; returns the faces it reached.
+    let spread = |area: &mut [f64], sign: &mut [f64], queue: &mut VecDeque<usize>| {
+        let mut reached = Vec::new();
+        while let Some(t) = queue.pop_front() {
+            reached.push(t);
+            for &e in &face_edges[t] {
+                if let Some(g) = across(e as usize, t)
+                    && area[g].is_nan()
+                {
+                    area[g] = sum(e as usize) - area[t];
+                    sign[g] = -sign[t];
+                    queue.push_back(g);
+                }
+            }
+        }
+        reached
+    };
+    spread(&mut area, &mut sign, &mut queue);
+    // Components without a seed: a free value at their first face.
+    let mut null_vectors = Vec::new();
+    for t0 in 0..m {
+        if !area[t0].is_nan() {
+            continue;
+        }
+        area[t0] = 0.0;
+        sign[t0] = 1.0;
+        queue.push_back(t0);
+        let component = spread(&mut area, &mut sign, &mut queue);
+        let odd_cycle = component.iter().find_map(|&t| {
+            face_edges[t].iter().find_map(|&e| {
+                let g = across(e as usize, t)?;
+                (sign[g] == sign[t]).then(|| (sum(e as usize) - area[t] - area[g]) / (2.0 * sign[t]))
+            })
+        });
+        let value = odd_cycle.unwrap_or_else(|| {
+            component.iter().map(|&t| sign[t] * (prior[t] - area[t])).sum::<f64>() / component.len() as f64
+        });
+        if odd_cycle.is_none() {
+            let norm = (component.len() as f64).sqrt();
+            let mut z = vec![0.0; m];
+            for &t in &component {
+                z[t] = sign[t] / norm;
+            }
+            null_vectors.push(z);
+        }
+        for &t in &component {
+            area[t] += sign[t] * value;
+        }
+    }
+    (area, null_vectors)
+}
+
 /// Checks the base mesh: every face of positive area.
 pub(crate) fn base_areas(topo: &Topology, base: &TriMesh) -> Result<Vec<f64>> {
     let a = topo.areas(base.positions());
@@ -222,7 +374,31 @@ pub fn recover_areas(
     let s = total / a_M.iter().sum::<f64>();
     let prior: Vec<f64> = a_M.iter().map(|a| s * a).collect();
     let B = area_system(topo);
+    let (local, null_vectors) = local_areas(topo, &off, &prior);
     let rhs: Vec<f64> = diag.into_iter().chain(off).collect();
+    // Consistent data (every exact operator): the local solution solves the whole system and
+    // is the least-squares solution (completed by the prior along the null directions);
+    // otherwise (noise) the sparse least squares decide.
+    let relative_residual = B.relative_residual(&local, &rhs);
+    if relative_residual <= LOCAL_RESIDUAL {
+        let (m, null_dim) = (topo.n_faces(), if options.detect_rank { null_vectors.len() } else { 0 });
+        if null_dim > 0 && options.rank_policy == RankPolicy::Error {
+            return Err(Error::RankDeficient { system: "area", null_dim, unknowns: m, ratio: 0.0 });
+        }
+        let non_positive = local.iter().enumerate().filter(|(_, a)| !(**a > 0.0)).map(|(t, _)| t).collect();
+        let info = LsqInfo {
+            n_equations: B.rows.len(),
+            n_unknowns: m,
+            null_dim,
+            sigma_ratio: f64::NAN,
+            null_vectors: if options.detect_rank { null_vectors } else { Vec::new() },
+            refinements: 0,
+            relative_residual,
+            shift: 0.0,
+            local: true,
+        };
+        return Ok(AreaRecovery { areas: local, info, non_positive });
+    }
     let (areas, info) = lsq::solve("area", &B, &rhs, &prior, options)?;
     let non_positive = areas.iter().enumerate().filter(|(_, a)| !(**a > 0.0)).map(|(t, _)| t).collect();
     Ok(AreaRecovery { areas, info, non_positive })

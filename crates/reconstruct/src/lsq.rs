@@ -107,6 +107,10 @@ pub struct LsqInfo {
     pub relative_residual: f64,
     /// Diagonal shift δ used in the factorisation (relative to max diag K).
     pub shift: f64,
+    /// Whether the answer came from a local, factorisation-free solve that satisfied the
+    /// whole system (the area system with consistent data, see [`crate::recover_areas`]);
+    /// then `sigma_ratio` is NaN (not estimated), `null_dim` 0 and `shift` 0.
+    pub local: bool,
 }
 
 /// Solves `min ‖N x − b‖` from the prior `x0`; see the module documentation.

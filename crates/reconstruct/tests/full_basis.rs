@@ -58,6 +58,8 @@ fn areas_and_lengths_exact_on_perturbed_icospheres() {
         for op in [FullOperator::Numerator(A_N.as_ref()), FullOperator::Dense(V.as_ref())] {
             let rec = recover_areas(&topo, &M, op, &LsqOptions::default()).unwrap();
             assert_eq!(rec.info.null_dim, 0, "level {level}");
+            // Icospheres have degree-5 vertices: the local solve applies to exact data.
+            assert!(rec.info.local, "level {level}: {:?}", rec.info);
             let err = max_rel(&rec.areas, &a_true);
             assert!(err <= 1e-11, "level {level}: area error {err:e}");
             assert!(rec.non_positive.is_empty());
@@ -105,6 +107,9 @@ fn octahedron_area_system_has_rank_m_minus_one() {
     let rec =
         recover_areas(&topo, &M, FullOperator::Numerator(A_N.as_ref()), &LsqOptions::default()).unwrap();
     assert_eq!(rec.info.null_dim, 1);
+    // Every vertex has degree 4: no seed, so the local solve finds the 2-colouring's null
+    // direction combinatorially and completes it by the prior.
+    assert!(rec.info.local, "{:?}", rec.info);
     assert_eq!(topo.n_faces() - rec.info.null_dim, 7);
     // The null vector is the alternating face 2-colouring: |v_T| = 1/sqrt(8), B v = 0.
     let v = &rec.info.null_vectors[0];
@@ -206,4 +211,78 @@ fn topology_agrees_with_shape_diffs() {
         let heron: Vec<f64> = ours.heron_areas(&x).into_iter().map(Option::unwrap).collect();
         assert_close(&heron, &theirs.heron_areas(&x).unwrap(), 1e-12, "Heron areas");
     }
+}
+
+#[test]
+fn local_area_solve_matches_the_least_squares_and_noise_falls_back() {
+    let M = perturbed_icosphere(3, 0.2, 5);
+    let N = deform(&M);
+    let topo = Topology::new(M.n_vertices(), M.faces()).unwrap();
+    let A_N = mass(&N, MassKind::Galerkin);
+    let a_true = topo.areas(N.positions());
+    let local =
+        recover_areas(&topo, &M, FullOperator::Numerator(A_N.as_ref()), &LsqOptions::default()).unwrap();
+    assert!(local.info.local && local.info.refinements == 0);
+    assert!(local.info.relative_residual < 1e-14, "{:e}", local.info.relative_residual);
+    assert!(max_rel(&local.areas, &a_true) < 1e-13, "{:e}", max_rel(&local.areas, &a_true));
+    // A perturbation of one off-diagonal pair makes the data inconsistent: the sparse least
+    // squares take over and return the least-squares answer, close to the truth.
+    let mut noisy = A_N.to_dense();
+    let (i, j) = (topo.edges()[17][0] as usize, topo.edges()[17][1] as usize);
+    noisy[(i, j)] *= 1.0 + 1e-6;
+    noisy[(j, i)] *= 1.0 + 1e-6;
+    let A_noisy = faer::sparse::SparseColMat::<usize, f64>::try_new_from_triplets(
+        M.n_vertices(),
+        M.n_vertices(),
+        &(0..M.n_vertices())
+            .flat_map(|c| (0..M.n_vertices()).map(move |r| (r, c)))
+            .filter(|&(r, c)| noisy[(r, c)] != 0.0)
+            .map(|(r, c)| faer::sparse::Triplet::new(r, c, noisy[(r, c)]))
+            .collect::<Vec<_>>(),
+    )
+    .unwrap();
+    let lsq =
+        recover_areas(&topo, &M, FullOperator::Numerator(A_noisy.as_ref()), &LsqOptions::default()).unwrap();
+    assert!(!lsq.info.local, "{:?}", lsq.info);
+    assert!(lsq.info.relative_residual > 1e-12 && lsq.info.relative_residual < 1e-6);
+    assert!(max_rel(&lsq.areas, &a_true) < 1e-5, "{:e}", max_rel(&lsq.areas, &a_true));
+}
+
+#[test]
+fn regular_torus_has_the_two_colouring_null_direction() {
+    // Every vertex of the regular torus has degree 6 and its faces are 2-colourable: the area
+    // system has one null direction (the benchmark torus' 7e-5 area error is that direction,
+    // completed by the prior).
+    let M = opsurf_mesh_io::generate::torus(1.0, 0.4, 12, 8);
+    let N = deform(&M);
+    let topo = Topology::new(M.n_vertices(), M.faces()).unwrap();
+    let A_N = mass(&N, MassKind::Galerkin);
+    let rec =
+        recover_areas(&topo, &M, FullOperator::Numerator(A_N.as_ref()), &LsqOptions::default()).unwrap();
+    assert!(rec.info.local && rec.info.null_dim == 1, "{:?}", rec.info.null_dim);
+    assert!(rec.info.relative_residual < 1e-14, "{:e}", rec.info.relative_residual);
+    let z = &rec.info.null_vectors[0];
+    let a_true = topo.areas(N.positions());
+    let d: Vec<f64> = rec.areas.iter().zip(&a_true).map(|(a, b)| a - b).collect();
+    let c: f64 = d.iter().zip(z).map(|(a, b)| a * b).sum();
+    let rest = d.iter().zip(z).map(|(a, b)| (a - c * b).abs()).fold(0.0, f64::max);
+    assert!(rest < 1e-14, "{rest:e}");
+    // z is a null vector of the whole system: the mass of the areas a + z equals that of a.
+    let shifted: Vec<f64> = rec.areas.iter().zip(z).map(|(a, b)| a + 0.1 * b).collect();
+    let (A1, A2) = (mass_of(&topo, &rec.areas), mass_of(&topo, &shifted));
+    assert!(A1.iter().zip(&A2).all(|(x, y)| (x - y).abs() < 1e-15), "not a null direction");
+}
+
+/// The FEM mass entries (diagonal, then edges) of per-face areas.
+fn mass_of(topo: &Topology, a: &[f64]) -> Vec<f64> {
+    let mut diag = vec![0.0; topo.n_vertices()];
+    for (t, f) in topo.faces().iter().enumerate() {
+        for &v in f {
+            diag[v as usize] += a[t] / 6.0;
+        }
+    }
+    let off = topo.edge_faces().iter().map(|ef| {
+        ef.iter().filter(|&&t| t != opsurf_reconstruct::NO_FACE).map(|&t| a[t as usize] / 12.0).sum::<f64>()
+    });
+    diag.into_iter().chain(off).collect()
 }

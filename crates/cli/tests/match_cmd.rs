@@ -34,6 +34,16 @@ fn report(dir: &Path) -> Value {
         .expect("JSON")
 }
 
+/// The stage names of the report's error statistics, in order.
+fn stage_names(r: &Value) -> Vec<&str> {
+    r["errors"]["stages"]
+        .as_array()
+        .expect("stages")
+        .iter()
+        .map(|s| s["stage"].as_str().expect("name"))
+        .collect()
+}
+
 fn make_pair(dir: &Path, level: &str, twist: &str, seed: &str) {
     let out = opsurf(&["make-pair", "--out", s(dir), "--level", level, "--twist", twist, "--seed", seed]);
     assert!(out.status.success(), "{}", stderr(&out));
@@ -87,13 +97,7 @@ fn permuted_rigid_copy_gives_the_exact_permutation_and_a_signed_identity_fmap() 
     let r = report(&res);
     assert_eq!(r["errors"]["final_map"]["mean"].as_f64(), Some(0.0));
     assert_eq!(r["errors"]["final_map"]["exact_fraction"].as_f64(), Some(1.0));
-    let stages: Vec<&str> = r["errors"]["stages"]
-        .as_array()
-        .expect("stages")
-        .iter()
-        .map(|s| s["stage"].as_str().expect("name"))
-        .collect();
-    assert_eq!(stages, ["init", "icp", "zoomout"]);
+    assert_eq!(stage_names(&r), ["init", "icp", "zoomout"]);
     assert_eq!(r["settings"]["orientation_weight"].as_f64(), Some(1.0));
     assert_eq!(r["settings"]["k_fit"].as_u64(), Some(30));
     assert!(r["settings"]["zoomout_samples"].is_null());
@@ -161,13 +165,7 @@ fn the_non_isometric_preset_fits_at_50_without_icp_and_options_override_it() {
         assert_eq!(r["settings"]["preset"].as_str(), Some("NonIsometric"));
         assert_eq!(r["settings"]["k_fit"].as_u64(), Some(k_fit));
         assert_eq!(r["settings"]["icp"].as_bool(), Some(false));
-        let stages: Vec<&str> = r["errors"]["stages"]
-            .as_array()
-            .expect("stages")
-            .iter()
-            .map(|s| s["stage"].as_str().expect("name"))
-            .collect();
-        assert_eq!(stages, ["init", "zoomout"]);
+        assert_eq!(stage_names(&r), ["init", "zoomout"]);
     }
 }
 

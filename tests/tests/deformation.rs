@@ -11,9 +11,10 @@ use opsurf_fem_operators::MassKind;
 use opsurf_mesh_io::TriMesh;
 use opsurf_mesh_io::generate::perturbed_icosphere;
 use opsurf_reconstruct::deform::{
-    Conjugation, DeformationFitConfig, FullOptions, PoseTransferOptions, ReducedOptions, RigidPart,
-    TargetRecovery, TruncatedOptions, conjugate, descriptor_coefficients, fit_with_deformations,
-    recover_full, recover_reduced, recover_truncated, remove_rigid, synthesize_field, transfer_pose,
+    Conjugation, DeformationFitConfig, FullOptions, Integration, PoseTransferOptions, ReducedOptions,
+    RigidPart, TargetRecovery, TruncatedOptions, conjugate, descriptor_coefficients, displacement_operators,
+    fit_with_deformations, recover_full, recover_reduced, recover_truncated, remove_rigid, synthesize_field,
+    transfer_pose,
 };
 use opsurf_shape_diff::deform::project;
 use opsurf_shape_diff::{BasisOperators, Deformable};
@@ -217,9 +218,10 @@ fn stepped_transfer_of_a_finite_motion_to_an_isometric_copy_converges_with_steps
     let area: f64 = opsurf_fem_operators::face_areas(&expected_mesh).iter().sum();
     let rest_rms = opsurf_reconstruct::procrustes(mesh_N.positions(), &expected).unwrap().rms / area.sqrt();
     let mut errors = Vec::new();
-    for steps in [1, 4, 16] {
+    for steps in [1, 4, 16, 0] {
         let options = PoseTransferOptions {
-            steps,
+            // 0: the default linear transfer at the rest geometries.
+            integration: if steps == 0 { Integration::Linear } else { Integration::Stepped { steps } },
             recovery: TargetRecovery::Field(TruncatedOptions {
                 mu_smooth: 1e-5,
                 max_iterations: 400,
@@ -231,13 +233,16 @@ fn stepped_transfer_of_a_finite_motion_to_an_isometric_copy_converges_with_steps
         let out =
             transfer_pose(&mesh, &pose, &mesh_N, bM.Phi(), bN.Phi(), C.as_ref(), &options, |_, _| calls += 1)
                 .unwrap();
-        assert_eq!((calls, out.steps.len()), (steps, steps));
+        assert_eq!((calls, out.steps.len()), (steps.max(1), steps.max(1)));
         let rms = opsurf_reconstruct::procrustes(&out.positions, &expected).unwrap().rms / area.sqrt();
         errors.push(rms);
     }
-    eprintln!("n = {n}, k = {k}: rest RMS/√area {rest_rms:.4}, transferred (1, 4, 16 steps) {errors:?}");
+    eprintln!(
+        "n = {n}, k = {k}: rest RMS/√area {rest_rms:.4}, transferred (1, 4, 16 steps, linear) {errors:?}"
+    );
     assert!(errors[2] < 0.1 * rest_rms, "16 steps: {} vs rest {rest_rms}", errors[2]);
     assert!(errors[2] < errors[0], "more steps must help: {errors:?}");
+    assert!(errors[3] < 0.1 * rest_rms, "linear: {} vs rest {rest_rms}", errors[3]);
     // A source that does not move transfers to the rest target exactly.
     let out = transfer_pose(
         &mesh,
@@ -250,7 +255,12 @@ fn stepped_transfer_of_a_finite_motion_to_an_isometric_copy_converges_with_steps
         |_, _| {},
     )
     .unwrap();
-    assert_eq!(out.positions, mesh_N.positions());
+    let moved = out
+        .positions
+        .iter()
+        .zip(mesh_N.positions())
+        .flat_map(|(a, b)| (0..3).map(move |d| (a[d] - b[d]).abs()));
+    assert!(moved.fold(0.0, f64::max) <= 1e-12, "a still source moved the target");
     // A pose with other connectivity is an error, not a panic.
     let other = perturbed_icosphere(1, 0.1, 8);
     assert!(
@@ -520,4 +530,42 @@ fn deformation_terms_determine_the_map_of_an_isometric_copy() {
     eprintln!("‖C − C_true‖/‖C_true‖: descriptors only {e0:.3e}, with deformation terms {e1:.3e} ({info:?})");
     assert!(e0 > 0.3, "two descriptors should not determine the map ({e0})");
     assert!(e1 < 1e-3, "the deformation terms should ({e1})");
+}
+
+#[test]
+fn displacement_operators_ignore_where_a_pose_is_placed() {
+    let mesh = perturbed_icosphere(2, 0.1, 41);
+    let rest = Deformable::from_mesh(&mesh).unwrap();
+    let k = 12;
+    let b = basis(&mesh, k);
+    let X = mesh.positions();
+    // A rigid motion: rotation about a tilted axis and a translation.
+    let (c, s) = (0.7f64.cos(), 0.7f64.sin());
+    let rigid = |x: [f64; 3]| [c * x[0] - s * x[1] + 0.3, s * x[0] + c * x[1] - 1.2, x[2] + 2.0];
+    // A smooth non-rigid pose: a bend about z plus a stretch.
+    let posed: Vec<[f64; 3]> = X
+        .iter()
+        .map(|&[x, y, z]| {
+            let th = 0.4 * z;
+            [th.cos() * x - th.sin() * y, th.sin() * x + th.cos() * y, 1.1 * z]
+        })
+        .collect();
+    let moved: Vec<[f64; 3]> = X.iter().map(|&x| rigid(x)).collect();
+    let posed_moved: Vec<[f64; 3]> = posed.iter().map(|&x| rigid(x)).collect();
+    let ops = displacement_operators(&rest, b.Phi(), &[&moved, &posed, &posed_moved]).unwrap();
+    let scale = b.evals()[k - 1];
+    // A rigidly moved copy has no deformation.
+    assert!(ops[0].norm_max() <= 1e-12 * scale, "rigid pose: {:e}", ops[0].norm_max());
+    // The operator of the bent pose is the projected Δ_U of its aligned displacement, which is
+    // not zero, and the same wherever the pose is placed.
+    let aligned = opsurf_reconstruct::procrustes(&posed, X).unwrap().aligned;
+    let U: Vec<[f64; 3]> = aligned.iter().zip(X).map(|(p, x)| [0, 1, 2].map(|d| p[d] - x[d])).collect();
+    let direct = project(&rest.infinitesimal(&U).unwrap(), b.Phi()).unwrap();
+    let n1 = ops[1].norm_l2();
+    assert!(n1 > 1e-2 * scale, "bent pose operator too small: {n1:e}");
+    assert!((&ops[1] - &direct).norm_l2() <= 1e-12 * n1);
+    assert!((&ops[2] - &ops[1]).norm_l2() <= 1e-9 * n1, "placement changed the operator");
+    // Wrong sizes are errors.
+    assert!(displacement_operators(&rest, b.Phi(), &[&posed[1..]]).is_err());
+    assert!(displacement_operators(&rest, b.Phi().subrows(1, X.len() - 1), &[&posed]).is_err());
 }

@@ -44,21 +44,19 @@ pub(crate) const GROUPS: &[Group] = &[
         name: "reconstruct: full-basis recovery on the sequences",
         run: crate::checks_reconstruct::full_basis,
     },
-];
-
-/// Groups that run only with `OPSURF_VERIFY_EXTENDED=1`: they need well over the per-group time
-/// budget of CI, or check results that do not yet meet their goal (their failures are findings
-/// to report, not regressions).
-pub(crate) const EXTENDED_GROUPS: &[Group] = &[
-    Group {
-        name: "fmap pipeline: TOSCA and gorilla pairs (thresholds, pyFM when recorded)",
-        run: crate::checks_fmap::fmap_families,
-    },
     Group {
         name: "deformations: cat/lion map inference (§4.7) and pose transfer (§4.6)",
         run: crate::checks_deform::deformation,
     },
 ];
+
+/// Groups that run only with `OPSURF_VERIFY_EXTENDED=1`: they need well over the per-group time
+/// budget of CI, or check results that do not yet meet their goal (their failures are findings
+/// to report, not regressions).
+pub(crate) const EXTENDED_GROUPS: &[Group] = &[Group {
+    name: "fmap pipeline: TOSCA and gorilla pairs (thresholds, pyFM when recorded)",
+    run: crate::checks_fmap::fmap_families,
+}];
 
 /// An inclusive range of counts.
 type Range = (usize, usize);

@@ -5,24 +5,29 @@
 //! * **map inference** (§4.7): the functional map cat → lion from WKS descriptors (descriptor +
 //!   Laplacian terms, `opsurf_reconstruct::deform::fit_with_deformations` with β = 0, which is
 //!   `opsurf_fmap::fit`) and the same energy with the deformation commutativity terms of the 9
-//!   corresponding pose pairs (`Φᵀ (S(X_pose) − W) Φ`, unified shape differences of unit-area
-//!   shapes). The term must lower both the flip rate (lion vertices mapped closer to the mirror
-//!   image of their true cat vertex, mirror = reflection x → −x of the cat reference) and the
-//!   mean geodesic error (heat method, / √area of the cat);
-//! * **deformation transfer** (§4.6) of cat poses to the lion reference through the functional
-//!   map of the opsurf pipeline (`opsurf match` defaults between the rest shapes) and, as a
-//!   control, through the map induced by `lion2cat.txt`: vertex RMS after Procrustes / √area
-//!   against the matching lion pose, compared with the rest lion (doing nothing). Both maps must
-//!   beat doing nothing on average (the induced map by 10 %, the opsurf map by 5 %), and a 1 %
-//!   perturbation of the opsurf map must change the transferred pose by less than 5 % of the
-//!   rest error (stability: the default conjugation through the polar factor of C and the
-//!   reduced-basis recovery; `C D C⁺` with the full-field CG recovery turned the lion into
-//!   spikes). PNG renders (source pose, transferred through each map, expected) go to
-//!   `target/deform/`.
+//!   corresponding pose pairs (`deform::displacement_operators`: `Φᵀ Δ_U Φ` of each pose's
+//!   rigidly aligned displacement field, unit-area shapes). The term must at least halve both
+//!   the flip rate (lion vertices mapped closer to the mirror image of their true cat vertex,
+//!   mirror = reflection x → −x of the cat reference) and the mean geodesic error (heat method,
+//!   / √area of the cat), at the fit and after the same ZoomOut. The finite unified differences
+//!   `Φᵀ (S(X_pose) − W) Φ` are reported beside them (they fail here; see
+//!   `displacement_operators`), with the commutativity residual of the ground-truth map for both;
+//! * **deformation transfer** (§4.6) of the 9 cat poses to the lion reference through the
+//!   functional map of the opsurf pipeline (`opsurf transfer`'s default, the non-isometric
+//!   preset, between the rest shapes) and, as a control, through the map induced by
+//!   `lion2cat.txt`, with `transfer_pose`'s defaults (one linear transfer of the rigidly
+//!   aligned displacement at the rest geometries, k = 100, reduced recovery q = 60): vertex RMS
+//!   after Procrustes / √area against the matching lion pose, compared with the rest lion
+//!   (doing nothing). Both maps must beat doing nothing by 30 % on average, the opsurf map by
+//!   10 % on every pose, and a 1 % perturbation of the opsurf map must change the transferred
+//!   pose by less than 5 % of the rest error (stability: the default conjugation through the
+//!   polar factor of C and the reduced-basis recovery; `C D C⁺` with the full-field CG recovery
+//!   turned the lion into spikes). PNG renders (source pose, transferred through each map,
+//!   expected) go to `target/deform/`.
 //!
-//! `OPSURF_DEFORM_POSES` (a comma-separated list such as `01,05`, or `all`) selects the poses
-//! transferred; the default is poses 01 and 05 (the verify time budget). `cargo xtask
-//! deform-checks` runs this group alone.
+//! `OPSURF_DEFORM_POSES` (a comma-separated list such as `01,05`; default all 9) selects the
+//! poses transferred, `OPSURF_DEFORM_STEPS=T` the stepped integration in T steps instead of
+//! the linear transfer. `cargo xtask deform-checks` runs this group alone.
 
 use crate::verify::Check;
 use anyhow::{Context, Result, anyhow};
@@ -31,12 +36,13 @@ use faer::sparse::SparseColMat;
 use opsurf_fem_operators::{MassKind, face_areas, mass};
 use opsurf_fmap::eval::{GroundTruth, SurfaceDistances, map_geodesic_errors};
 use opsurf_fmap::{
-    FunctionalMap, NoProgress, P2pMethod, PipelineConfig, ShapeBasis, ZoomOutConfig, fmap_to_p2p,
-    match_shapes, zoomout,
+    FunctionalMap, NoProgress, P2pMethod, PipelineConfig, PointMap, ShapeBasis, ZoomOutConfig, fmap_to_p2p,
+    match_shapes, p2p_to_fmap, zoomout,
 };
 use opsurf_mesh_io::TriMesh;
 use opsurf_reconstruct::deform::{
-    DeformationFitConfig, PoseTransferOptions, descriptor_coefficients, fit_with_deformations, transfer_pose,
+    DeformationFitConfig, Integration, PoseTransferOptions, descriptor_coefficients, displacement_operators,
+    fit_with_deformations, transfer_pose,
 };
 use opsurf_shape_diff::Deformable;
 use opsurf_shape_diff::deform::project;
@@ -52,20 +58,17 @@ use std::time::Instant;
 const K_BASIS: usize = 60;
 /// Size of the fitted map.
 const K_FIT: usize = 30;
-/// Relative weight β of the deformation terms checked. Chosen on this data from the scan
-/// β ∈ {0.1, 1, 10} (all reported): β = 1 and 10 made both measures worse (2026-12-17 run:
-/// β = 1 flip 0.486, mean error 0.509 vs 0.454, 0.421 without the term); β = 0.1 improves both
-/// slightly (0.446, 0.377). The improvement is small and does not survive ZoomOut for the flip
-/// rate (0.464 vs 0.429): the cat/lion deformation operators commute poorly with any map in
-/// this basis (relative commutativity residual ≥ 1.1 at the solution).
-const BETA: f64 = 0.1;
+/// Relative weight β of the deformation terms checked, the library default (scan in
+/// `DeformationFitConfig`'s docs; β = 1 and 100 are reported beside it).
+const BETA: f64 = 10.0;
+/// β of the reported run with the unified operators (their best in the scan {0.1, 1, 10} of
+/// 2026-12-17: flip 0.446, mean error 0.377 against 0.454, 0.421 without the term).
+const BETA_UNIFIED: f64 = 0.1;
 /// Basis size of the transfer (the pipeline's ZoomOut ends at 100; the field basis of the
 /// recovery is the default q = 60 of `PoseTransferOptions`).
 const K_TRANSFER: usize = 100;
 /// Relative size `‖E‖_F / ‖C‖_F` of the perturbation of the opsurf map in the stability check.
 const PERTURBATION: f64 = 0.01;
-/// Poses transferred by default (the verify budget); `OPSURF_DEFORM_POSES=all` runs all 9.
-const DEFAULT_POSES: &[&str] = &["01", "05"];
 
 fn area(mesh: &TriMesh) -> f64 {
     face_areas(mesh).iter().sum()
@@ -158,18 +161,24 @@ pub(crate) fn deformation(shared: &Path, checks: &mut Vec<Check>) {
     match inference(&cat, &lion, &map) {
         Ok(r) => {
             let detail = r.detail;
-            checks.push(Check::measured(
-                "deform/§4.7: flip rate with / without the deformation term (ratio)",
-                r.flip[1] / r.flip[0].max(1e-12),
-                0.999,
-                format!("flip {:.4} → {:.4}; {detail}", r.flip[0], r.flip[1]),
-            ));
-            checks.push(Check::measured(
-                "deform/§4.7: mean geodesic error with / without the deformation term (ratio)",
-                r.error[1] / r.error[0].max(1e-12),
-                0.999,
-                format!("mean error {:.4} → {:.4}", r.error[0], r.error[1]),
-            ));
+            for (stage, i) in [("fit", 0), ("after ZoomOut", 1)] {
+                checks.push(Check::measured(
+                    format!("deform/§4.7: flip rate with / without the deformation term, {stage} (ratio)"),
+                    r.flip[i][1] / r.flip[i][0].max(1e-12),
+                    0.5,
+                    if i == 0 {
+                        format!("flip {:.4} → {:.4}; {detail}", r.flip[i][0], r.flip[i][1])
+                    } else {
+                        format!("flip {:.4} → {:.4}", r.flip[i][0], r.flip[i][1])
+                    },
+                ));
+                checks.push(Check::measured(
+                    format!("deform/§4.7: mean geodesic error with / without the deformation term, {stage} (ratio)"),
+                    r.error[i][1] / r.error[i][0].max(1e-12),
+                    0.5,
+                    format!("mean error {:.4} → {:.4}", r.error[i][0], r.error[i][1]),
+                ));
+            }
         }
         Err(e) => checks.push(Check::failed("deform/§4.7: map inference cat → lion", &e)),
     }
@@ -178,14 +187,20 @@ pub(crate) fn deformation(shared: &Path, checks: &mut Vec<Check>) {
             checks.push(Check::measured(
                 "deform/§4.6: cat → lion transfer, induced map: mean RMS(transferred)/RMS(rest) over poses",
                 t.induced,
-                0.9,
+                0.7,
                 t.detail.clone(),
             ));
             checks.push(Check::measured(
                 "deform/§4.6: cat → lion transfer, opsurf map: mean RMS(transferred)/RMS(rest) over poses",
                 t.opsurf,
-                0.95,
+                0.7,
                 t.detail,
+            ));
+            checks.push(Check::measured(
+                "deform/§4.6: cat → lion transfer, opsurf map: worst RMS(transferred)/RMS(rest) of a pose",
+                t.opsurf_worst,
+                0.9,
+                "every pose must come at least 10 % closer to the lion pose than the rest lion".to_string(),
             ));
             checks.push(Check::measured(
                 "deform/§4.6: opsurf-map transfer, change under a 1 % perturbation of C / RMS(rest)",
@@ -198,10 +213,11 @@ pub(crate) fn deformation(shared: &Path, checks: &mut Vec<Check>) {
     }
 }
 
-/// Results of the map-inference experiment: [without, with] the deformation term.
+/// Results of the map-inference experiment: `[fit, after ZoomOut][without, with]` the
+/// deformation term.
 struct Inference {
-    flip: [f64; 2],
-    error: [f64; 2],
+    flip: [[f64; 2]; 2],
+    error: [[f64; 2]; 2],
     detail: String,
 }
 
@@ -215,42 +231,77 @@ fn basis(mesh: &TriMesh, k: usize) -> Result<Basis> {
     Ok(laplacian_basis(mesh, k, MassKind::Galerkin, &EigsOptions::default())?.0)
 }
 
+fn slices(p: &[Vec<[f64; 3]>]) -> Vec<&[[f64; 3]]> {
+    p.iter().map(Vec::as_slice).collect()
+}
+
+/// `Σ_p ‖C Y_p − X_p C‖²_F / Σ_p ‖X_p C‖²_F`.
+fn commutativity(C: faer::MatRef<'_, f64>, ops: &[(Mat<f64>, Mat<f64>)]) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for (Y, X) in ops {
+        num += (C * Y - X * C).squared_norm_l2();
+        den += (X * C).squared_norm_l2();
+    }
+    num / den.max(f64::MIN_POSITIVE)
+}
+
 #[allow(clippy::too_many_lines)]
 fn inference(cat: &Sequence, lion: &Sequence, map: &[u32]) -> Result<Inference> {
     let t0 = Instant::now();
-    // Unit-area shapes: the operators Φᵀ(S − W)Φ scale like 1/area.
+    // Unit-area shapes: the operators scale like 1/area.
     let (s1, s2) = (1.0 / area(&cat.reference).sqrt(), 1.0 / area(&lion.reference).sqrt());
     let (m1, m2) = (scaled(&cat.reference, s1)?, scaled(&lion.reference, s2)?);
     let (b1, b2) = (basis(&m1, K_BASIS)?, basis(&m2, K_BASIS)?);
     let (A1, A2) = (mass(&m1, MassKind::Galerkin), mass(&m2, MassKind::Galerkin));
     let F1 = wks_auto(b1.evals(), b1.Phi(), 100, WksSampling::PyFm)?;
     let F2 = wks_auto(b2.evals(), b2.Phi(), 100, WksSampling::PyFm)?;
-    let P1 = descriptor_coefficients(b1.Phi().subcols(0, K_FIT), A1.as_ref(), F1.as_ref())?;
-    let P2 = descriptor_coefficients(b2.Phi().subcols(0, K_FIT), A2.as_ref(), F2.as_ref())?;
+    let (Phi1, Phi2) = (b1.Phi().subcols(0, K_FIT), b2.Phi().subcols(0, K_FIT));
+    let P1 = descriptor_coefficients(Phi1, A1.as_ref(), F1.as_ref())?;
+    let P2 = descriptor_coefficients(Phi2, A2.as_ref(), F2.as_ref())?;
     let (d1, d2) = (Deformable::from_mesh(&m1)?, Deformable::from_mesh(&m2)?);
+    let poses = |seq: &Sequence, s: f64| -> Vec<Vec<[f64; 3]>> {
+        seq.poses.iter().map(|(_, m)| m.positions().iter().map(|p| p.map(|v| v * s)).collect()).collect()
+    };
+    let (pc, pl) = (poses(cat, s1), poses(lion, s2));
+    let ops: Vec<(Mat<f64>, Mat<f64>)> = displacement_operators(&d1, Phi1, &slices(&pc))?
+        .into_iter()
+        .zip(displacement_operators(&d2, Phi2, &slices(&pl))?)
+        .collect();
     let (W1, W2) = (d1.stiffness(), d2.stiffness());
-    let mut ops = Vec::new();
-    for ((_, c), (_, l)) in cat.poses.iter().zip(&lion.poses) {
-        let pc: Vec<[f64; 3]> = c.positions().iter().map(|p| p.map(|v| v * s1)).collect();
-        let pl: Vec<[f64; 3]> = l.positions().iter().map(|p| p.map(|v| v * s2)).collect();
-        let Y = project(&difference(&d1.unified(&pc)?, &W1), b1.Phi().subcols(0, K_FIT))?;
-        let X = project(&difference(&d2.unified(&pl)?, &W2), b2.Phi().subcols(0, K_FIT))?;
-        ops.push((Y, X));
+    let mut unified = Vec::new();
+    for (c, l) in pc.iter().zip(&pl) {
+        let Y = project(&difference(&d1.unified(c)?, &W1), Phi1)?;
+        let X = project(&difference(&d2.unified(l)?, &W2), Phi2)?;
+        unified.push((Y, X));
     }
-    let op_refs: Vec<_> = ops.iter().map(|(Y, X)| (Y.as_ref(), X.as_ref())).collect();
     let first = (b1.Phi()[(0, 0)] * b2.Phi()[(0, 0)]).signum();
     let sb1 = ShapeBasis::from_basis(&b1, A1.as_ref())?;
     let sb2 = ShapeBasis::from_basis(&b2, A2.as_ref())?;
+    // How well the ground-truth map commutes with each kind of operator.
+    let C_gt = p2p_to_fmap(&PointMap::new(map.to_vec(), m1.n_vertices())?, &sb1, &sb2, K_FIT, K_FIT)?;
+    let mut parts = vec![format!(
+        "ground-truth C commutativity: displacement Δ_U {:.3}, unified S − W {:.3}",
+        commutativity(C_gt.C_12(), &ops),
+        commutativity(C_gt.C_12(), &unified)
+    )];
+    eprintln!("deform: {}", parts[0]);
     let gt =
         GroundTruth::new((0..map.len() as u32).collect(), map.to_vec(), m2.n_vertices(), m1.n_vertices())?;
     let dist = SurfaceDistances::heat(&m1, &HeatOptions::default())?;
     let mirror = mirror_map(&m1);
-    let mut flip = [0.0; 2];
-    let mut error = [0.0; 2];
-    let mut parts = Vec::new();
-    // β = 0 and BETA are checked; the others are reported (the sensitivity to β).
-    for (slot, beta) in [0.0, BETA, 1.0, 10.0].into_iter().enumerate() {
+    let mut flip = [[0.0; 2]; 2];
+    let mut error = [[0.0; 2]; 2];
+    // β = 0 and BETA with the displacement operators are checked; the others are reported.
+    let runs = [
+        ("Δ_U", 0.0, &ops),
+        ("Δ_U", BETA, &ops),
+        ("Δ_U", 1.0, &ops),
+        ("Δ_U", 100.0, &ops),
+        ("S − W", BETA_UNIFIED, &unified),
+    ];
+    for (slot, (kind, beta, set)) in runs.into_iter().enumerate() {
         let config = DeformationFitConfig { deformation_weight: beta, ..DeformationFitConfig::default() };
+        let op_refs: Vec<_> = set.iter().map(|(Y, X)| (Y.as_ref(), X.as_ref())).collect();
         let (C, info) = fit_with_deformations(
             P1.as_ref(),
             P2.as_ref(),
@@ -262,26 +313,24 @@ fn inference(cat: &Sequence, lion: &Sequence, map: &[u32]) -> Result<Inference> 
         )?;
         let fm = FunctionalMap::new(C)?;
         let T = fmap_to_p2p(&fm, &sb1, &sb2, P2pMethod::Standard)?;
-        let sym = map_geodesic_errors(&T, &gt, &dist, Some(mirror.as_slice()))?;
-        let plain = map_geodesic_errors(&T, &gt, &dist, None)?;
-        let flip_rate = sym.n_mirror_closer as f64 / sym.errors.len().max(1) as f64;
-        if slot < 2 {
-            flip[slot] = flip_rate;
-            error[slot] = plain.mean;
-        }
-        // The same ZoomOut after both fits (reported, not checked).
+        // The same ZoomOut after every fit.
         let zo = ZoomOutConfig { k_max: K_BASIS, step: 5, ..ZoomOutConfig::default() };
         let (_, Tz, _) = zoomout(&fm, &sb1, &sb2, &zo)?;
-        let symz = map_geodesic_errors(&Tz, &gt, &dist, Some(mirror.as_slice()))?;
-        let plainz = map_geodesic_errors(&Tz, &gt, &dist, None)?;
+        let mut measured = [[0.0; 2]; 2];
+        for (stage, map) in [&T, &Tz].into_iter().enumerate() {
+            let sym = map_geodesic_errors(map, &gt, &dist, Some(mirror.as_slice()))?;
+            let plain = map_geodesic_errors(map, &gt, &dist, None)?;
+            measured[stage] = [sym.n_mirror_closer as f64 / sym.errors.len().max(1) as f64, plain.mean];
+        }
+        if slot < 2 {
+            for stage in 0..2 {
+                flip[stage][slot] = measured[stage][0];
+                error[stage][slot] = measured[stage][1];
+            }
+        }
         parts.push(format!(
-            "β = {beta}: flip {:.4}, mean {:.4}, median {:.4}, commutativity {:.3}; after ZoomOut {K_FIT}→{K_BASIS}: flip {:.4}, mean {:.4}",
-            flip_rate,
-            plain.mean,
-            plain.median,
-            info.relative_commutativity,
-            symz.n_mirror_closer as f64 / symz.errors.len().max(1) as f64,
-            plainz.mean
+            "{kind}, β = {beta}: flip {:.4}, mean {:.4}, commutativity {:.3}; after ZoomOut {K_FIT}→{K_BASIS}: flip {:.4}, mean {:.4}",
+            measured[0][0], measured[0][1], info.relative_commutativity, measured[1][0], measured[1][1]
         ));
         eprintln!("deform: {}", parts[parts.len() - 1]);
     }
@@ -322,6 +371,8 @@ struct Transfers {
     induced: f64,
     /// The same through the opsurf pipeline map.
     opsurf: f64,
+    /// The largest per-pose ratio through the opsurf pipeline map.
+    opsurf_worst: f64,
     /// Procrustes RMS between the transfers through C and C + E, over RMS(rest) (first pose).
     stability: f64,
     detail: String,
@@ -340,7 +391,7 @@ fn transfers(cat: &Sequence, lion: &Sequence, map: &[u32], out_dir: &Path) -> Re
     let wanted: Option<Vec<String>> = match std::env::var("OPSURF_DEFORM_POSES") {
         Ok(s) if s.trim() == "all" => None,
         Ok(s) => Some(s.split(',').map(|p| p.trim().to_string()).collect()),
-        Err(_) => Some(DEFAULT_POSES.iter().map(|p| (*p).to_string()).collect()),
+        Err(_) => None,
     };
     let k = K_TRANSFER;
     // Control: C induced by lion2cat, Galerkin bases.
@@ -365,7 +416,13 @@ fn transfers(cat: &Sequence, lion: &Sequence, map: &[u32], out_dir: &Path) -> Re
             C_pipe,
         ),
     ];
-    let options = PoseTransferOptions::default();
+    let options = PoseTransferOptions {
+        integration: match std::env::var("OPSURF_DEFORM_STEPS").ok().and_then(|v| v.parse().ok()) {
+            Some(steps) => Integration::Stepped { steps },
+            None => Integration::Linear,
+        },
+        ..PoseTransferOptions::default()
+    };
     let mut parts = Vec::new();
     let (mut ratios, mut ratios_opsurf) = (Vec::new(), Vec::new());
     let mut stability = None;
@@ -445,8 +502,8 @@ fn transfers(cat: &Sequence, lion: &Sequence, map: &[u32], out_dir: &Path) -> Re
     }
     let mean = |r: &[f64]| r.iter().sum::<f64>() / r.len().max(1) as f64;
     parts.push(format!(
-        "k = {k}, {} steps, {:?}, {:?}, {:.0} s; renders in {}",
-        options.steps,
+        "k = {k}, {:?}, {:?}, {:?}, {:.0} s; renders in {}",
+        options.integration,
         options.conjugation,
         options.recovery,
         t0.elapsed().as_secs_f64(),
@@ -455,6 +512,7 @@ fn transfers(cat: &Sequence, lion: &Sequence, map: &[u32], out_dir: &Path) -> Re
     Ok(Transfers {
         induced: mean(&ratios),
         opsurf: mean(&ratios_opsurf),
+        opsurf_worst: ratios_opsurf.iter().copied().fold(0.0, f64::max),
         stability: stability.unwrap_or(f64::NAN),
         detail: parts.join("; "),
     })

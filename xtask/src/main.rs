@@ -43,8 +43,8 @@ enum Command {
     Bench(bench::Args),
     /// Evaluate the pyFM maps of the last `bench --peers` run and write xtask/peers/fmap_pyfm_results.json.
     FmapRecordPyfm,
-    /// The deformation checks (cat/lion map inference and pose transfer; renders in
-    /// target/deform), kept out of `verify` until transfer reaches the lion poses.
+    /// The deformation checks alone (cat/lion map inference and pose transfer; renders in
+    /// target/deform), also a group of `verify`.
     DeformChecks,
     /// Vector-field flow experiments (symmetry blending, map improvement) with figures in target/flow.
     FlowExperiments {

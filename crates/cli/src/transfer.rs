@@ -1,11 +1,13 @@
 //! `opsurf transfer SOURCE_REST SOURCE_POSE TARGET_REST --out pose.ply [--map FILE]`:
 //! deformation transfer without pointwise correspondence (thesis 8.7.1, spec part 2 §4.6).
 //!
-//! The source motion `U = X' − X` is split into T steps; each step's operator
-//! `D_M = Φ_Mᵀ Δ_{U/T}(X_{s+½}) Φ_M` is carried to the target by the functional map
-//! C (by default through its orthogonal polar factor Q, `Q D_M Qᵀ`, which is stable under
-//! perturbations of C; `--conjugation pseudo-inverse` gives `C D_M C⁺`), and the target step
-//! is recovered at the current target geometry in the first q eigenfunctions per coordinate
+//! The source pose is rigidly aligned onto the source rest shape, and the operator of the
+//! motion `U = X' − X` at the rest geometry, `D_M = Φ_Mᵀ Δ_U(X) Φ_M`, is carried to the target
+//! by the functional map C (by default through its orthogonal polar factor Q, `Q D_M Qᵀ`,
+//! which is stable under perturbations of C; `--conjugation pseudo-inverse` gives `C D_M C⁺`),
+//! and the target motion is recovered on the target rest shape (`--steps T` splits U into T
+//! steps instead, with the operators at each step's midpoint geometry and each target step
+//! recovered at the current target geometry) in the first q eigenfunctions per coordinate
 //! (default; `--recovery field` recovers the full field by matrix-free CG instead). C is either computed by the opsurf functional-map pipeline between
 //! the rest shapes (`opsurf match --preset non-isometric` by default, `--preset`; the default when the vertex
 //! counts differ, or with `--fmap`), or induced by a vertex map (`--map`, one 0-based source vertex per target vertex,
@@ -22,8 +24,8 @@ use opsurf_fem_operators::MassKind;
 use opsurf_fmap::{NoProgress, PipelineConfig, match_shapes};
 use opsurf_mesh_io::TriMesh;
 use opsurf_reconstruct::deform::{
-    Conjugation, PoseTransfer, PoseTransferOptions, ReducedOptions, TargetRecovery, TransferStep,
-    TruncatedOptions, transfer_pose,
+    Conjugation, Integration, PoseTransfer, PoseTransferOptions, ReducedOptions, TargetRecovery,
+    TransferStep, TruncatedOptions, transfer_pose,
 };
 use opsurf_spectral::{EigsOptions, laplacian_basis};
 use std::path::PathBuf;
@@ -57,9 +59,11 @@ pub(crate) struct TransferArgs {
     /// Basis size on the source and on the target (the operators are k × k).
     #[arg(long, default_value_t = 100)]
     k: usize,
-    /// Number of time steps the source motion is split into.
-    #[arg(long, default_value_t = 8)]
-    steps: usize,
+    /// Split the source motion into this many steps (operators at each step's midpoint
+    /// geometry, forward Euler); without it, one linear transfer of the whole displacement at
+    /// the rest geometries (the default, more accurate on real poses).
+    #[arg(long)]
+    steps: Option<usize>,
     /// How the target steps are recovered: `reduced` (U in q eigenfunctions per coordinate) or
     /// `field` (the full field by CG).
     #[arg(long, value_enum, default_value_t = RecoveryArg::Reduced)]
@@ -290,7 +294,7 @@ pub(crate) fn run(args: &TransferArgs, quiet: bool) -> Result<()> {
     if args.k < 2 || args.k >= m.n_vertices().min(n.n_vertices()) {
         bail!("--k {} must be at least 2 and below the smaller vertex count", args.k);
     }
-    if args.steps == 0 {
+    if args.steps == Some(0) {
         bail!("--steps must be at least 1");
     }
     if !(args.smooth.is_finite() && args.smooth >= 0.0) {
@@ -323,9 +327,12 @@ pub(crate) fn run(args: &TransferArgs, quiet: bool) -> Result<()> {
     );
     let bases = map_and_bases(&m, &n, &source, args.k)?;
     let map_seconds = started.elapsed().as_secs_f64();
-    let steps = args.steps;
+    let steps = args.steps.unwrap_or(1);
     let options = PoseTransferOptions {
-        steps,
+        integration: match args.steps {
+            None => Integration::Linear,
+            Some(steps) => Integration::Stepped { steps },
+        },
         conjugation: match args.conjugation {
             ConjugationArg::Polar => Conjugation::Polar,
             ConjugationArg::PseudoInverse => Conjugation::PseudoInverse,
@@ -362,6 +369,7 @@ pub(crate) fn run(args: &TransferArgs, quiet: bool) -> Result<()> {
         "map": bases.description,
         "k": args.k,
         "steps": steps,
+        "integration": format!("{:?}", options.integration),
         "conjugation": format!("{:?}", options.conjugation),
         "recovery": format!("{:?}", options.recovery),
         "map_sigma_max": out.map.sigma_max,

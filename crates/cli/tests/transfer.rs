@@ -74,6 +74,7 @@ fn transfer_through_a_vertex_map_reaches_the_expected_pose() {
     let rest_rms = json["rest_rms_over_sqrt_area"].as_f64().expect("rest rms");
     assert!(rms < 0.2 * rest_rms, "transferred {rms} vs rest {rest_rms}");
     assert_eq!(json["step_residuals"].as_array().map(Vec::len), Some(8));
+    assert_eq!(json["integration"], "Stepped { steps: 8 }");
     assert_eq!(json["map"], "induced by the vertex map");
     let result = opsurf_mesh_io::read(&out).expect("the result reads back");
     assert_eq!(result.n_vertices(), 162);
@@ -100,14 +101,15 @@ fn transfer_with_the_pipeline_map_runs_and_reports_it() {
         "--fmap",
         "--k",
         "20",
-        "--steps",
-        "2",
         "--iterations",
         "50",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let json: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json report");
     assert!(json["map"].as_str().is_some_and(|m| m.starts_with("opsurf fmap pipeline")), "{json}");
+    // Without --steps: one linear transfer at the rest geometries.
+    assert_eq!(json["integration"], "Linear");
+    assert_eq!(json["step_residuals"].as_array().map(Vec::len), Some(1));
     assert!(out.is_file());
 }
 

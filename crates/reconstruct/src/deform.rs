@@ -592,9 +592,10 @@ pub fn conjugate(D_M: MatRef<'_, f64>, C: MatRef<'_, f64>, how: Conjugation) -> 
 }
 
 pub use crate::deform_fmap::{
-    DeformationFitConfig, DeformationFitInfo, descriptor_coefficients, fit_with_deformations,
+    DeformationFitConfig, DeformationFitInfo, descriptor_coefficients, displacement_operators,
+    fit_with_deformations,
 };
 pub use crate::deform_transfer::{
-    PoseTransfer, PoseTransferOptions, TargetRecovery, TransferOptions, TransferStep, TruncatedInfo,
-    TruncatedOptions, recover_truncated, transfer, transfer_pose,
+    Integration, PoseTransfer, PoseTransferOptions, TargetRecovery, TransferOptions, TransferStep,
+    TruncatedInfo, TruncatedOptions, recover_truncated, transfer, transfer_pose,
 };

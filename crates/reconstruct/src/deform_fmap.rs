@@ -3,9 +3,12 @@
 //!
 //! Two shapes 1 and 2 undergo "the same" deformations (the same motions performed by two
 //! characters); their operators in the bases of the rest shapes, `Y_p = Φ_1ᵀ D_1^{(p)} Φ_1`
-//! (k1 × k1) and `X_p = Φ_2ᵀ D_2^{(p)} Φ_2` (k2 × k2), e.g. the finite unified shape differences
-//! `S(X_pose) − W` or the infinitesimal `Δ_U` of `opsurf_shape_diff::Deformable`, must commute
-//! with the functional map `C = C_12` (k2 × k1). This adds to the energy of `opsurf_fmap::fit`
+//! (k1 × k1) and `X_p = Φ_2ᵀ D_2^{(p)} Φ_2` (k2 × k2), must commute with the functional map
+//! `C = C_12` (k2 × k1). For pose sequences, [`displacement_operators`] gives them as the
+//! infinitesimal shape differences `Δ_U` of the rigidly aligned displacement fields; any
+//! symmetric operators in the rest bases will do (the finite unified differences
+//! `S(X_pose) − W` of `opsurf_shape_diff::Deformable` too, but see that function for why they
+//! fail on real poses). This adds to the energy of `opsurf_fmap::fit`
 //! (descriptor preservation and Laplacian commutativity, the same weights and conventions) the
 //! deformation term
 //!
@@ -34,9 +37,13 @@ use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
 use faer::sparse::SparseColMatRef;
 use faer::{Mat, MatRef, Side};
+use opsurf_shape_diff::DeformableSurface;
+use opsurf_shape_diff::deform::project;
 
 /// Weights of [`fit_with_deformations`] (defaults: fmap's `w_d = 0.1`, `w_l = 1e-3`, ridge
-/// `1e-10`, and β = 1).
+/// `1e-10`, and β = 10: on the Sumner cat → lion with the nine poses'
+/// [`displacement_operators`] at k = 30, β = 3, 10 and 30 give mean geodesic errors 0.088,
+/// 0.056 and 0.060, against 0.42 without the term and 0.22 at β = 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DeformationFitConfig {
     /// `w_d`, the descriptor-preservation weight.
@@ -55,7 +62,7 @@ impl Default for DeformationFitConfig {
         DeformationFitConfig {
             descriptor_weight: 1e-1,
             laplacian_weight: 1e-3,
-            deformation_weight: 1.0,
+            deformation_weight: 10.0,
             ridge: 1e-10,
         }
     }
@@ -109,6 +116,52 @@ pub fn descriptor_coefficients(
         }
     }
     Ok(P)
+}
+
+/// The deformation operators of a pose sequence of one shape, ready for
+/// [`fit_with_deformations`]: for each pose `X_p` (the rest shape's vertices moved), the rigid
+/// Procrustes alignment `R X_p + b` onto the rest positions X, the displacement field
+/// `U_p = R X_p + b − X` and the matrix `Φᵀ Δ_{U_p} Φ` (k × k, symmetric) of its infinitesimal
+/// shape difference (spec §4.2, the thesis' representation of a deformation field as an
+/// operator) in the rest shape's basis Φ (n × k).
+///
+/// The alignment makes the operator independent of where each pose was placed: a pose that is
+/// a rigid motion of the rest shape gives `U = 0`. Δ_U is linear in the displacement gradient,
+/// so a few badly compressed triangles cannot dominate it. The finite unified difference
+/// `S(X_p) − W` (§4.1), which uses the inverse of each deformed face metric, is dominated by
+/// them on real pose sequences: on the Sumner cat, 1 % of the faces are compressed by a factor
+/// of 4 or more (down to 0.004) and the ten worst carry 33–69 % of Σ_T a_T/σ_min²; the ground-
+/// truth cat → lion map then leaves a relative commutativity residual of 7.4 with the unified
+/// operators, against 0.21 with these (`cargo xtask deform-checks`).
+///
+/// # Errors
+/// [`Error::DimensionMismatch`] when Φ or a pose does not have the rest shape's n rows;
+/// [`Error::NonFinite`] for NaN coordinates; [`Error::Deformation`] from the operator.
+pub fn displacement_operators(
+    rest: &DeformableSurface,
+    Phi: MatRef<'_, f64>,
+    poses: &[&[[f64; 3]]],
+) -> Result<Vec<Mat<f64>>> {
+    let X = rest.positions();
+    if Phi.nrows() != X.len() {
+        return Err(Error::DimensionMismatch { what: "basis rows (n)", expected: X.len(), got: Phi.nrows() });
+    }
+    poses
+        .iter()
+        .map(|pose| {
+            if pose.len() != X.len() {
+                return Err(Error::DimensionMismatch {
+                    what: "pose vertices (n)",
+                    expected: X.len(),
+                    got: pose.len(),
+                });
+            }
+            let aligned = crate::procrustes(pose, X)?.aligned;
+            let U: Vec<[f64; 3]> =
+                aligned.iter().zip(X).map(|(p, x)| [p[0] - x[0], p[1] - x[1], p[2] - x[2]]).collect();
+            Ok(project(&rest.infinitesimal(&U)?, Phi)?)
+        })
+        .collect()
 }
 
 fn check(what: &'static str, M: MatRef<'_, f64>) -> Result<()> {

@@ -319,8 +319,9 @@ impl Default for TargetRecovery {
 /// Options of [`transfer_pose`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PoseTransferOptions {
-    /// Time steps T the source motion is split into (default 8).
-    pub steps: usize,
+    /// How the finite source motion is linearised (default: one linear transfer at the rest
+    /// geometries, [`Integration::Linear`]).
+    pub integration: Integration,
     /// How operators are carried by the map (default: the polar factor, [`Conjugation::Polar`]).
     pub conjugation: Conjugation,
     /// How each target step is recovered (default: reduced basis, q = 60, μ_1 = 10⁻²).
@@ -329,8 +330,43 @@ pub struct PoseTransferOptions {
 
 impl Default for PoseTransferOptions {
     fn default() -> Self {
-        PoseTransferOptions { steps: 8, conjugation: Conjugation::Polar, recovery: TargetRecovery::default() }
+        PoseTransferOptions {
+            integration: Integration::Linear,
+            conjugation: Conjugation::Polar,
+            recovery: TargetRecovery::default(),
+        }
     }
+}
+
+/// How [`transfer_pose`] linearises a finite source motion `U = X' − X`.
+///
+/// Measured on the Sumner cat → lion (9 poses, k = 100, reduced recovery q = 60; vertex RMS
+/// after Procrustes / √area, as a ratio to leaving the lion at rest; `cargo xtask
+/// deform-checks`): through the map induced by `lion2cat`, `Linear` gives a mean ratio of 0.57
+/// and beats the rest pose on all 9 poses; `Stepped { steps: 8 }` gives 1.41 and loses on 5.
+/// The intermediate shapes `X + tU` of a limb that swings are shrunk and their nearly collapsed
+/// triangles dominate the step operators, and each step's recovery error accumulates: even a
+/// lion pose transferred to itself through the identity comes out worse than the rest pose on
+/// poses 04 and 09 when stepped (0.53, 0.26 against 0.22, 0.20; before the rigid alignment was
+/// added), while one linear step gives 0.15 and 0.09.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum Integration {
+    /// One step at the rest geometries (default): `D_M = Φ_Mᵀ Δ_U(X) Φ_M`, the operator of the
+    /// whole displacement field on the undeformed source (the thesis' representation of a
+    /// deformation field, linear in U), carried to the target and recovered on the undeformed
+    /// target. Exact for infinitesimal motions; for finite ones, Δ_U encodes the symmetric
+    /// part of the displacement gradient, whose finite rotations are not zero but are carried
+    /// like any other strain, so corresponding motions still give corresponding operators.
+    #[default]
+    Linear,
+    /// T steps of `U/T`: step s uses the source operator at the midpoint geometry
+    /// `X + (s + ½)/T · U` and recovers the target step at the current target geometry
+    /// (forward Euler in shape space, spec §4.5).
+    Stepped {
+        /// The number of steps T (at least 1).
+        steps: usize,
+    },
 }
 
 /// The result of [`transfer_pose`].
@@ -363,11 +399,15 @@ fn unit_area_basis(mesh: &opsurf_mesh_io::TriMesh, Phi: MatRef<'_, f64>) -> Mat<
 }
 
 /// Deformation transfer of a pose (spec §4.6) without pointwise correspondence: the source
-/// motion `U = X' − X` (same connectivity) is split into T steps; step s has the source
-/// operator `D_M^s = Φ_Mᵀ Δ_{U/T}(X_{s+½}) Φ_M` (the infinitesimal shape difference at the
-/// midpoint geometry of the step, projected on the rest basis), carried to the target by
-/// `C = C_MN` (k_N × k_M, [`conjugate`]), and recovered on the current target geometry
-/// ([`TargetRecovery`]). `Phi_M` (n_M × k_M) and `Phi_N` (n_N × k_N) are the rest bases C is
+/// pose X' (same connectivity as the source rest shape X) is first rigidly aligned onto X
+/// (Procrustes: a rigid motion of the whole pose carries no deformation), giving the motion
+/// `U = X' − X`. With [`Integration::Linear`] (default) its operator at the rest geometry,
+/// `D_M = Φ_Mᵀ Δ_U(X) Φ_M`, is carried to the target by `C = C_MN` (k_N × k_M, [`conjugate`])
+/// and recovered on the target rest shape ([`TargetRecovery`]); with
+/// [`Integration::Stepped`], U is split into T steps, step s has the source operator
+/// `D_M^s = Φ_Mᵀ Δ_{U/T}(X_{s+½}) Φ_M` (the infinitesimal shape difference at the midpoint
+/// geometry of the step, projected on the rest basis), and each target step is recovered on
+/// the current target geometry. The result is in the target rest shape's frame. `Phi_M` (n_M × k_M) and `Phi_N` (n_N × k_N) are the rest bases C is
 /// expressed in; both are rescaled internally to be orthonormal for the unit-area masses, so
 /// that the operators of shapes of different sizes are compared at the same scale (C itself is
 /// used as given; [`Conjugation::Polar`] and [`Conjugation::PseudoInverse`] do not depend on
@@ -427,15 +467,21 @@ pub fn transfer_pose(
     let Phi_M = unit_area_basis(source_rest, Phi_M);
     let Phi_N = unit_area_basis(target_rest, Phi_N);
     let X = source_rest.positions();
-    let Xp = source_pose.positions();
-    let T = options.steps.max(1) as f64;
+    let aligned = crate::procrustes(source_pose.positions(), X)?.aligned;
+    let Xp = aligned.as_slice();
+    // (steps, where in a step the source geometry is taken: 0 = its start, ½ = its midpoint).
+    let (n_steps, at) = match options.integration {
+        Integration::Linear => (1, 0.0),
+        Integration::Stepped { steps } => (steps, 0.5),
+    };
+    let T = n_steps.max(1) as f64;
     let U_step: Vec<[f64; 3]> = X.iter().zip(Xp).map(|(a, b)| [0, 1, 2].map(|d| (b[d] - a[d]) / T)).collect();
     let (faces_M, faces_N) = (source_rest.faces(), target_rest.faces());
     let (Y, steps) = transfer::<Error, _, _, _>(
         target_rest.positions(),
         C,
         |s| {
-            let t = (s as f64 + 0.5) / T;
+            let t = (s as f64 + at) / T;
             let mid: Vec<[f64; 3]> =
                 X.iter().zip(Xp).map(|(a, b)| [0, 1, 2].map(|d| a[d] + t * (b[d] - a[d]))).collect();
             let shape = Deformable::new(mid, faces_M.to_vec())?;
@@ -476,7 +522,7 @@ pub fn transfer_pose(
             }
         },
         |s, step| on_step(s, step),
-        &TransferOptions { steps: options.steps, conjugation: options.conjugation },
+        &TransferOptions { steps: n_steps, conjugation: options.conjugation },
     )?;
     Ok(PoseTransfer { positions: Y, steps, map })
 }

@@ -79,11 +79,15 @@
 //! Gram system) or in the full basis (CG on `LᵀL` preconditioned by its shifted factor,
 //! minimum-norm, so modulo rigid motions), rigid-motion removal, transport of operators by a
 //! functional map (`Q D_M Qᵀ` with the orthogonal polar factor Q of C by default, or
-//! `C D_M C⁺`, `C D_M Cᵀ`), stepped deformation transfer of a pose (`deform::transfer_pose`,
-//! operators built with `opsurf_shape_diff::Deformable`; each target step recovered in q
-//! eigenfunctions per coordinate: the full-field recovery from a k × k operator is
+//! `C D_M C⁺`, `C D_M Cᵀ`), deformation transfer of a pose (`deform::transfer_pose`,
+//! operators built with `opsurf_shape_diff::Deformable`: by default one linear transfer of the
+//! rigidly aligned displacement at the rest geometries, or stepped; the target motion recovered
+//! in q eigenfunctions per coordinate: the full-field recovery from a k × k operator is
 //! under-determined and returned vertex-scale noise on real meshes), and functional-map
-//! inference with deformation commutativity terms added to the fmap energy (`deform::fit_with_deformations`, §4.7).
+//! inference with deformation commutativity terms added to the fmap energy (`deform::fit_with_deformations`, §4.7),
+//! the operators of a pose sequence being `Φᵀ Δ_U Φ` of each pose's rigidly aligned
+//! displacement field U (`deform::displacement_operators`): on the Sumner cat → lion they cut
+//! the mean geodesic error of a WKS fit from 0.42 to 0.056 (0.021 after ZoomOut).
 //!
 //! # Current limitations
 //!

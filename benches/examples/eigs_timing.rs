@@ -43,7 +43,7 @@ fn run() -> Result<(), String> {
         match a.as_str() {
             "-k" => k = value(&mut args, "-k")?,
             "--threads" => threads = value(&mut args, "--threads")?,
-            "--block" => options.block_size = value(&mut args, "--block")?,
+            "--block" => options.block_size = Some(value(&mut args, "--block")?),
             "--basis" => options.basis_size = Some(value(&mut args, "--basis")?),
             "--tol" => options.tol = value(&mut args, "--tol")?,
             "--target" => options.residual_target = value(&mut args, "--target")?,
@@ -111,7 +111,7 @@ fn print_line(
          \"iterations\":{},\"restarts\":{},\"solves\":{},\"extra_passes\":{},\"refinements\":{},\"max_residual\":{:.2e},\
          \"orthogonality_error\":{:.2e},\"lambda_k\":{lambda_k:.10e},\"peak_rss_before_mib\":{},\
          \"peak_rss_mib\":{}}}",
-        options.block_size,
+        info.block_size,
         options.basis_size.map_or_else(|| "null".to_owned(), |b| b.to_string()),
         t.factorization,
         t.solves,

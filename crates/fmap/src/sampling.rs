@@ -55,9 +55,13 @@ pub fn farthest_point_sampling(
     }
     let p = mesh.positions();
     let s = n_samples.min(n);
+    // Euclidean: squared distances (the same order as the distances, without a square root
+    // per vertex), coordinates split into three arrays so that the update loop vectorises.
+    // Edge graph: path lengths.
     let mut dist = vec![f64::INFINITY; n];
     let mut samples = Vec::with_capacity(s);
     let adjacency = (metric == FpsMetric::EdgeGraph).then(|| adjacency(mesh));
+    let coords: [Vec<f64>; 3] = [0, 1, 2].map(|c| p.iter().map(|x| x[c]).collect());
     let mut taken = vec![false; n];
     let mut next = start as usize;
     for _ in 0..s {
@@ -65,28 +69,39 @@ pub fn farthest_point_sampling(
         taken[next] = true;
         match &adjacency {
             None => {
-                for (v, d) in dist.iter_mut().enumerate() {
-                    let e = ((p[v][0] - p[next][0]).powi(2)
-                        + (p[v][1] - p[next][1]).powi(2)
-                        + (p[v][2] - p[next][2]).powi(2))
-                    .sqrt();
-                    if e < *d {
-                        *d = e;
-                    }
+                let q = p[next];
+                let [xs, ys, zs] = &coords;
+                for (((d, x), y), z) in dist.iter_mut().zip(xs).zip(ys).zip(zs) {
+                    let e = (x - q[0]) * (x - q[0]) + (y - q[1]) * (y - q[1]) + (z - q[2]) * (z - q[2]);
+                    *d = if e < *d { e } else { *d };
                 }
             }
             Some((start_idx, nbrs)) => relax_from(next, &mut dist, start_idx, nbrs),
         }
-        // The farthest vertex not yet taken (smallest index on ties).
-        let mut best = (0usize, f64::NEG_INFINITY);
-        for (v, &d) in dist.iter().enumerate() {
-            if !taken[v] && d > best.1 {
-                best = (v, d);
-            }
-        }
-        next = best.0;
+        next = farthest_untaken(&dist, &taken);
     }
     Ok(samples)
+}
+
+/// The vertex of largest `dist` that is not taken, the smallest index on ties. Every taken
+/// vertex is at distance 0 from itself, so when the maximum is positive its first occurrence is
+/// not taken; a zero maximum (only duplicates of samples left) falls back to the first vertex
+/// not taken.
+fn farthest_untaken(dist: &[f64], taken: &[bool]) -> usize {
+    const LANES: usize = 8;
+    let mut acc = [f64::NEG_INFINITY; LANES];
+    let chunks = dist.chunks_exact(LANES);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for l in 0..LANES {
+            acc[l] = if c[l] > acc[l] { c[l] } else { acc[l] };
+        }
+    }
+    let max = tail.iter().chain(&acc).copied().fold(f64::NEG_INFINITY, f64::max);
+    match dist.iter().position(|&d| d == max) {
+        Some(v) if !taken[v] => v,
+        _ => taken.iter().position(|&t| !t).unwrap_or(0),
+    }
 }
 
 /// CSR adjacency with edge lengths.

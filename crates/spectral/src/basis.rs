@@ -87,13 +87,19 @@ pub struct EigsOptions {
     /// step of shift-inverted subspace iteration and Rayleigh–Ritz on the pencil (at most
     /// two steps; [`EigsInfo::refinements`] reports them). Not an error when still missed.
     pub residual_target: f64,
-    /// Block size of the block Lanczos (default 8). Should be at least the largest expected
-    /// eigenvalue multiplicity (e.g. the number of connected components). Larger blocks make
-    /// each solve more efficient but need more Krylov vectors in total.
-    pub block_size: usize,
+    /// Block size of the block Lanczos. `None` (default) chooses it from the problem: 4 when
+    /// `k ≤ 128` and `n < 40 000`, otherwise 8, raised to the number of connected components
+    /// of W's graph (at most k) so that the null space fits in one block. Larger blocks make
+    /// each solve more efficient but, for a given basis size, reach a lower polynomial degree
+    /// and need more restarts; the solves dominate only on large meshes. Measured, 1 thread,
+    /// b = 4 against 8: cat 5k k = 50 0.119 / 0.151 s, k = 101 0.150 / 0.214 s, k = 200
+    /// 0.614 / 0.518 s; hires cat 28k k = 100 1.15 / 1.31 s; michael 52k k = 100 2.04 / 2.04 s;
+    /// torus 50k k = 50 1.77 / 1.65 s; igea 134k k = 100 7.57 / 7.31 s. `Some(b)` fixes it
+    /// (it should be at least the largest expected eigenvalue multiplicity).
+    pub block_size: Option<usize>,
     /// Maximum number of basis columns before a thick restart (`None`: `⌈2.5 k⌉`, at least
-    /// `k + 4·block_size`, at most `n`); memory is about `n × basis_size` doubles.
-    /// Must be at least `k + 2·block_size`.
+    /// `k + 4b` for the block size b, at most `n`); memory is about `n × basis_size` doubles.
+    /// Must be at least `k + 2b`.
     pub basis_size: Option<usize>,
     /// Maximum number of thick restarts before [`crate::Error::NotConverged`] (default 300).
     pub max_restarts: usize,
@@ -118,7 +124,7 @@ impl Default for EigsOptions {
             shift: Shift::Relative(1.0),
             tol: 1e-10,
             residual_target: 1e-10,
-            block_size: 8,
+            block_size: None,
             basis_size: None,
             max_restarts: 300,
             dense_threshold: 1500,
@@ -183,6 +189,8 @@ pub struct EigsInfo {
     pub sigma: f64,
     /// Stored entries of the sparse Cholesky factor of `W − σA` (0 for the dense path).
     pub factor_nnz: usize,
+    /// The block size used (0 for the dense path; see [`EigsOptions::block_size`]).
+    pub block_size: usize,
     /// Block Lanczos steps (one block of `block_size` solves each).
     pub iterations: usize,
     /// Thick restarts performed.

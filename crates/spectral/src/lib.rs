@@ -141,9 +141,12 @@
 //! # Current limitations
 //!
 //! * Only the smallest eigenvalues (the shift is below the spectrum); no interior windows.
-//! * The block size should be at least the largest eigenvalue multiplicity wanted (e.g. the
-//!   number of connected components); a block Krylov method can in exact arithmetic find at
-//!   most b copies of an eigenvalue, and no inertia (Sturm) count checks for missed copies.
+//! * The block size should be at least the largest eigenvalue multiplicity wanted; a block
+//!   Krylov method can in exact arithmetic find at most b copies of an eigenvalue, and no
+//!   inertia (Sturm) count checks for missed copies. The automatic block size (4 or 8) is
+//!   raised to the number of connected components of W's graph, which covers the null space;
+//!   symmetric shapes (spheres: multiplicity 2l + 1) rely on rounding and restarts for the
+//!   other copies, which the sphere tests check up to l = 5.
 //! * W must be positive semi-definite (a mesh with very obtuse triangles can give an indefinite
 //!   cotangent matrix; use an intrinsic Delaunay Laplacian then), A positive definite.
 //! * The dense path is limited to n ≤ 12,000 (for k too close to n on larger problems,

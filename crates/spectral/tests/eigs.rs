@@ -167,6 +167,30 @@ fn disconnected_mesh_has_one_null_mode_per_component() {
 }
 
 #[test]
+fn the_automatic_block_holds_every_null_mode() {
+    // Six separate spheres: six zero eigenvalues, more than the automatic base block of 4 for
+    // k ≤ 128, so the block is raised to the number of components.
+    let s = icosphere(2);
+    let mut mesh = s.clone();
+    for c in 1..6 {
+        mesh = union(&mesh, &s, 1.0, 3.0 * f64::from(c));
+    }
+    let k = 12;
+    let (basis, info) = laplacian_basis(&mesh, k, MassKind::Lumped, &krylov()).unwrap();
+    assert_eq!(info.block_size, 6, "{info:?}");
+    assert!(basis.Lambda[..6].iter().all(|l| l.abs() < 1e-9), "{:?}", &basis.Lambda[..7]);
+    // Then the six copies of l = 1 (λ ≈ 2 on the unit icosphere), multiplicity 18.
+    assert!(basis.Lambda[6..].iter().all(|l| (l - 2.0).abs() < 0.05), "{:?}", &basis.Lambda[6..]);
+    assert!(info.max_residual < 1e-10 && info.orthogonality_error < 1e-10, "{info:?}");
+    // A fixed block is kept as given; the default otherwise depends on k and n.
+    let (_, fixed) =
+        laplacian_basis(&s, k, MassKind::Lumped, &EigsOptions { block_size: Some(8), ..krylov() }).unwrap();
+    assert_eq!(fixed.block_size, 8);
+    let (_, large_k) = laplacian_basis(&mesh, 130, MassKind::Lumped, &krylov()).unwrap();
+    assert_eq!(large_k.block_size, 8);
+}
+
+#[test]
 fn galerkin_krylov_matches_dense_as_subspaces() {
     let mesh = icosphere(3);
     let k = 40;
@@ -223,13 +247,15 @@ fn refinement_reaches_a_stricter_residual_target() {
         let A = mass(&mesh, kind);
         let d = diag(A.as_ref());
         let m = || if kind == MassKind::Lumped { Mass::Diagonal(&d) } else { Mass::Sparse(A.as_ref()) };
-        // A looser Lanczos tolerance than the default leaves residuals of ~1e-10 to refine.
+        // Block 8 at the default tolerance leaves residuals of ~1e-11, well above the rounding
+        // floor, to refine (the automatic block 4 converges further, to 2.5e-12, and a target
+        // 20× below that is at the floor).
         let tol = 1e-10;
-        let off = EigsOptions { residual_target: f64::INFINITY, tol, ..krylov() };
+        let off = EigsOptions { residual_target: f64::INFINITY, tol, block_size: Some(8), ..krylov() };
         let (plain, pi) = eigs(W.as_ref(), m(), 60, &off).unwrap();
         assert_eq!(pi.refinements, 0);
         let target = pi.max_residual / 20.0;
-        let strict = EigsOptions { residual_target: target, tol, ..krylov() };
+        let strict = EigsOptions { residual_target: target, tol, block_size: Some(8), ..krylov() };
         let (refined, ri) = eigs(W.as_ref(), m(), 60, &strict).unwrap();
         eprintln!(
             "{kind:?}: residual {:e} -> {:e} (target {target:e}), {ri:?}",
@@ -373,7 +399,7 @@ fn clear_errors_on_bad_input() {
     }
     // No restart allowed and a basis too small to converge at once: an error, never a partial result.
     let big = icosphere(4);
-    let tight = EigsOptions { max_restarts: 0, block_size: 2, basis_size: Some(30), ..krylov() };
+    let tight = EigsOptions { max_restarts: 0, block_size: Some(2), basis_size: Some(30), ..krylov() };
     assert!(matches!(
         laplacian_basis(&big, 20, MassKind::Lumped, &tight),
         Err(Error::NotConverged { k: 20, restarts: 0, .. })
@@ -404,7 +430,12 @@ fn thick_restarts_and_larger_blocks_keep_the_analytic_spectra() {
     let (reference, _) = laplacian_basis(&sphere, 36, MassKind::Lumped, &EigsOptions::default()).unwrap();
     for (block_size, par) in [(4, Par::Seq), (8, Par::rayon(2)), (16, Par::Seq), (16, Par::rayon(2))] {
         let k = 36;
-        let opts = EigsOptions { block_size, basis_size: Some(k + 4 * block_size), par, ..krylov() };
+        let opts = EigsOptions {
+            block_size: Some(block_size),
+            basis_size: Some(k + 4 * block_size),
+            par,
+            ..krylov()
+        };
         let (basis, info) = laplacian_basis(&sphere, k, MassKind::Lumped, &opts).unwrap();
         assert!(info.restarts >= 2, "b={block_size}: {info:?}");
         assert!(info.max_residual <= 1e-10 && info.orthogonality_error <= 1e-10, "b={block_size}: {info:?}");
@@ -420,7 +451,12 @@ fn thick_restarts_and_larger_blocks_keep_the_analytic_spectra() {
         // The multiplicities 2l + 1 of the sphere's spectrum survive the restarts.
         assert!((basis.Lambda[35] - basis.Lambda[25]).abs() < 0.01 * basis.Lambda[35]);
         let k = 60;
-        let opts = EigsOptions { block_size, basis_size: Some(k + 4 * block_size), par, ..krylov() };
+        let opts = EigsOptions {
+            block_size: Some(block_size),
+            basis_size: Some(k + 4 * block_size),
+            par,
+            ..krylov()
+        };
         let (torus, info) = eigs(W.as_ref(), Mass::Diagonal(&d), k, &opts).unwrap();
         assert!(info.restarts >= 1, "torus b={block_size}: {info:?}");
         assert!(

@@ -51,10 +51,17 @@ pub(crate) struct LanczosResult {
     pub(crate) extra_passes: usize,
 }
 
-/// Basis size and block size actually used for `(n, k)`, or `None` when the Krylov path does
+/// Block size and basis size actually used for `(n, k)` and a W graph of `components`
+/// connected components (see [`EigsOptions::block_size`]), or `None` when the Krylov path does
 /// not fit (`k + 2b > n`).
-pub(crate) fn sizes(n: usize, k: usize, options: &EigsOptions) -> Option<(usize, usize)> {
-    let b = options.block_size.max(1);
+pub(crate) fn sizes(n: usize, k: usize, components: usize, options: &EigsOptions) -> Option<(usize, usize)> {
+    let b = match options.block_size {
+        Some(b) => b.max(1),
+        None => {
+            let base = if k <= 128 && n < 40_000 { 4 } else { 8 };
+            base.max(components.min(k))
+        }
+    };
     let m = options.basis_size.unwrap_or((5 * k).div_ceil(2).max(k + 4 * b)).min(n);
     (m >= k + 2 * b).then_some((b, m))
 }
@@ -96,10 +103,11 @@ pub(crate) fn block_lanczos(
     mass: &MassOp<'_>,
     n: usize,
     k: usize,
+    components: usize,
     options: &EigsOptions,
     timings: &mut Timings,
 ) -> Result<LanczosResult> {
-    let (b, m_max) = sizes(n, k, options).ok_or(Error::NoSuitableMethod { k, n })?;
+    let (b, m_max) = sizes(n, k, components, options).ok_or(Error::NoSuitableMethod { k, n })?;
     let par = options.par;
     let threads = par.degree().max(1);
     let mut rng = SplitMix64::new(options.seed);

@@ -127,7 +127,8 @@ pub fn eigs(
         Mass::Sparse(a) => MassOp::Sparse(a),
     };
     let mut timings = Timings::default();
-    let krylov = lanczos::sizes(n, k, options);
+    let components = graph_components(W);
+    let krylov = lanczos::sizes(n, k, components, options);
     let use_dense = n <= options.dense_threshold || krylov.is_none();
     let (mut Lambda, mut Phi, method, sigma, iterations, restarts, mut solves);
     let (mut factor_nnz, mut extra, mut refinements) = (0, 0, 0);
@@ -153,7 +154,7 @@ pub fn eigs(
         let t0 = Instant::now();
         let mut op = shift_invert::ShiftInvert::new(W, &mass, s, options.par)?;
         timings.factorization = t0.elapsed().as_secs_f64();
-        let out = lanczos::block_lanczos(&mut op, &mass, n, k, options, &mut timings)?;
+        let out = lanczos::block_lanczos(&mut op, &mass, n, k, components, options, &mut timings)?;
         factor_nnz = op.factor_nnz();
         Lambda = out.theta.iter().map(|&t| s + 1.0 / t).collect();
         Phi = out.X;
@@ -189,6 +190,7 @@ pub fn eigs(
     let info = EigsInfo {
         method,
         sigma,
+        block_size: if use_dense { 0 } else { krylov.map_or(0, |(b, _)| b) },
         factor_nnz,
         iterations,
         restarts,
@@ -202,6 +204,33 @@ pub fn eigs(
         timings,
     };
     Ok((Basis { Lambda, Phi, diagonal_mass: A.is_diagonal() }, info))
+}
+
+/// The number of connected components of the graph of W's off-diagonal entries (union–find
+/// with path halving; `O(nnz)`).
+fn graph_components(W: SparseColMatRef<'_, usize, f64>) -> usize {
+    let n = W.nrows();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut v: usize) -> usize {
+        while parent[v] != v {
+            parent[v] = parent[parent[v]];
+            v = parent[v];
+        }
+        v
+    }
+    let mut count = n;
+    for j in 0..W.ncols() {
+        for i in W.row_idx_of_col(j) {
+            if i != j {
+                let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                if a != b {
+                    parent[a.max(b)] = a.min(b);
+                    count -= 1;
+                }
+            }
+        }
+    }
+    count
 }
 
 fn validate(
@@ -243,7 +272,7 @@ fn validate(
             reason: format!("{} is not positive (use infinity to never refine)", options.residual_target),
         });
     }
-    if options.block_size == 0 {
+    if options.block_size == Some(0) {
         return Err(Error::InvalidOption { name: "block_size", reason: "must be at least 1".into() });
     }
     check_finite("W", W)?;

@@ -493,6 +493,9 @@ fn heron_refinement(
     let mut r = residual(x);
     let mut rn = norm(&r);
     let mut prev_step = f64::INFINITY;
+    // The first step's factor preconditions the later steps: their Jacobians differ from it
+    // only through the Heron rows at a point that moved by the first step's small correction.
+    let mut factored: Option<lsq::Factored> = None;
     for _ in 0..4 {
         let mut rows = G.rows.clone();
         rows.extend(fe.iter().zip(a).map(|(f, &at)| {
@@ -502,7 +505,17 @@ fn heron_refinement(
                 .collect()
         }));
         let J = RowMatrix { n_cols: G.n_cols, rows };
-        let (dx, _) = lsq::solve("length (Heron-augmented)", &J, &r, &vec![0.0; x.len()], &opts)?;
+        let (dx, _, made) = lsq::solve_with(
+            "length (Heron-augmented)",
+            &J,
+            &r,
+            &vec![0.0; x.len()],
+            &opts,
+            factored.as_ref(),
+        )?;
+        if made.is_some() {
+            factored = made;
+        }
         let xn: Vec<f64> = x.iter().zip(&dx).map(|(v, d)| v + d).collect();
         let r_new = residual(&xn);
         let rn_new = norm(&r_new);

@@ -113,6 +113,15 @@ pub struct LsqInfo {
     pub local: bool,
 }
 
+/// The column scaling D of a system and the sparse Cholesky factor of `(N D)ᵀ (N D) + δI`,
+/// kept so that a nearby system with the same unknowns (the next Gauss–Newton step of the
+/// length refinement) can be solved by CG preconditioned with it, without a new factorisation.
+pub(crate) struct Factored {
+    d: Vec<f64>,
+    llt: Llt<usize, f64>,
+    shift: f64,
+}
+
 /// Solves `min ‖N x − b‖` from the prior `x0`; see the module documentation.
 pub(crate) fn solve(
     system: &'static str,
@@ -121,55 +130,57 @@ pub(crate) fn solve(
     x0: &[f64],
     options: &LsqOptions,
 ) -> Result<(Vec<f64>, LsqInfo)> {
+    let (x, info, _) = solve_with(system, N, b, x0, options, None)?;
+    Ok((x, info))
+}
+
+/// [`solve`], with the scaling and factor of `reuse` (same unknowns) as the preconditioner
+/// instead of a new factorisation when given (no rank detection then); returns the factor it
+/// made, if any.
+pub(crate) fn solve_with(
+    system: &'static str,
+    N: &RowMatrix,
+    b: &[f64],
+    x0: &[f64],
+    options: &LsqOptions,
+    reuse: Option<&Factored>,
+) -> Result<(Vec<f64>, LsqInfo, Option<Factored>)> {
     let n = N.n_cols;
-    // Column scaling.
-    let mut colsq = vec![0.0; n];
-    for r in &N.rows {
-        for &(c, v) in r {
-            colsq[c] += v * v;
-        }
+    if let Some(f) = reuse
+        && f.d.len() != n
+    {
+        return Err(Error::DimensionMismatch { what: "reused factor unknowns", expected: n, got: f.d.len() });
     }
-    let d: Vec<f64> = colsq.iter().map(|&s| if s > 0.0 { 1.0 / s.sqrt() } else { 1.0 }).collect();
+    // Column scaling.
+    let d: Vec<f64> = match reuse {
+        Some(f) => f.d.clone(),
+        None => {
+            let mut colsq = vec![0.0; n];
+            for r in &N.rows {
+                for &(c, v) in r {
+                    colsq[c] += v * v;
+                }
+            }
+            colsq.iter().map(|&s| if s > 0.0 { 1.0 / s.sqrt() } else { 1.0 }).collect()
+        }
+    };
     let Ns = RowMatrix {
         n_cols: n,
         rows: N.rows.iter().map(|r| r.iter().map(|&(c, v)| (c, v * d[c])).collect()).collect(),
     };
-    // K = N'ᵀ N' by triplets (duplicates are summed); full symmetric storage.
-    let mut trip = Vec::new();
-    for r in &Ns.rows {
-        for &(ci, vi) in r {
-            for &(cj, vj) in r {
-                trip.push(Triplet::new(ci, cj, vi * vj));
-            }
+    let made = match reuse {
+        Some(_) => None,
+        None => {
+            let mut f = factor(system, &Ns)?;
+            f.d.clone_from(&d);
+            Some(f)
         }
-    }
-    // After the column scaling every non-empty column of N' has unit norm: diag K ≤ 1.
-    let kdiag_max = 1.0;
-    let mut shift = 1e-12 * kdiag_max;
-    let mut base = trip.clone();
-    let mut llt: Option<Llt<usize, f64>> = None;
-    let mut last_err = String::new();
-    for _ in 0..4 {
-        base.truncate(trip.len());
-        for c in 0..n {
-            base.push(Triplet::new(c, c, shift));
-        }
-        let K = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &base)
-            .map_err(|e| Error::Factorization { system, reason: format!("{e:?}") })?;
-        match K.sp_cholesky(Side::Lower) {
-            Ok(f) => {
-                llt = Some(f);
-                break;
-            }
-            Err(e) => {
-                last_err = format!("{e:?}");
-                shift *= 1e3;
-            }
-        }
-    }
-    let Some(llt) = llt else {
-        return Err(Error::Factorization { system, reason: last_err });
     };
+    let (llt, shift) = match (reuse, &made) {
+        (Some(f), _) | (None, Some(f)) => (&f.llt, f.shift),
+        (None, None) => unreachable!("a factor is made when none is reused"),
+    };
+    let detect_rank = options.detect_rank && reuse.is_none();
     // Gershgorin bound of ‖K‖ (rows of K: |K| row sums).
     let knorm = {
         let mut rs = vec![0.0; n];
@@ -184,12 +195,13 @@ pub(crate) fn solve(
     let mut info = LsqInfo {
         n_equations: N.rows.len(),
         n_unknowns: n,
-        shift: shift / kdiag_max,
+        // Relative to max diag K, which is 1 after the column scaling.
+        shift,
         sigma_ratio: f64::NAN,
         ..LsqInfo::default()
     };
     let mut null_scaled: Vec<Vec<f64>> = Vec::new();
-    if options.detect_rank && n > 0 {
+    if detect_rank && n > 0 {
         let (mu, vecs) = smallest_eigs(&Ns, &llt, n, 8.min(n), 6);
         info.sigma_ratio = (mu[0].max(0.0) / knorm).sqrt();
         for (j, &m) in mu.iter().enumerate() {
@@ -282,7 +294,50 @@ pub(crate) fn solve(
     let x: Vec<f64> = xs.iter().zip(&d).map(|(x, di)| x * di).collect();
     let r: Vec<f64> = N.apply(&x).iter().zip(b).map(|(a, bb)| bb - a).collect();
     info.relative_residual = r.iter().map(|v| v * v).sum::<f64>().sqrt() / bnorm;
-    Ok((x, info))
+    Ok((x, info, made))
+}
+
+/// The sparse Cholesky factor of `K + δI`, `K = N'ᵀ N'` for the column-scaled `N'`, with
+/// `δ = 1e-12 · max diag K` raised 1000-fold (up to three times) when the factorisation fails.
+fn factor(system: &'static str, Ns: &RowMatrix) -> Result<Factored> {
+    let n = Ns.n_cols;
+    // K = N'ᵀ N' by triplets (duplicates are summed); full symmetric storage.
+    let mut trip = Vec::new();
+    for r in &Ns.rows {
+        for &(ci, vi) in r {
+            for &(cj, vj) in r {
+                trip.push(Triplet::new(ci, cj, vi * vj));
+            }
+        }
+    }
+    // After the column scaling every non-empty column of N' has unit norm: diag K ≤ 1.
+    let kdiag_max = 1.0;
+    let mut shift = 1e-12 * kdiag_max;
+    let mut base = trip.clone();
+    let mut llt: Option<Llt<usize, f64>> = None;
+    let mut last_err = String::new();
+    for _ in 0..4 {
+        base.truncate(trip.len());
+        for c in 0..n {
+            base.push(Triplet::new(c, c, shift));
+        }
+        let K = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &base)
+            .map_err(|e| Error::Factorization { system, reason: format!("{e:?}") })?;
+        match K.sp_cholesky(Side::Lower) {
+            Ok(f) => {
+                llt = Some(f);
+                break;
+            }
+            Err(e) => {
+                last_err = format!("{e:?}");
+                shift *= 1e3;
+            }
+        }
+    }
+    let Some(llt) = llt else {
+        return Err(Error::Factorization { system, reason: last_err });
+    };
+    Ok(Factored { d: Vec::new(), llt, shift })
 }
 
 /// The p smallest eigenpairs of K = N'ᵀN' by block inverse iteration with the shifted factor,

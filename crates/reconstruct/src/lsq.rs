@@ -202,7 +202,7 @@ pub(crate) fn solve_with(
     };
     let mut null_scaled: Vec<Vec<f64>> = Vec::new();
     if detect_rank && n > 0 {
-        let (mu, vecs) = smallest_eigs(&Ns, &llt, n, 8.min(n), 6);
+        let (mu, vecs) = smallest_eigs(&Ns, llt, n, 8.min(n), 6);
         info.sigma_ratio = (mu[0].max(0.0) / knorm).sqrt();
         for (j, &m) in mu.iter().enumerate() {
             if m < options.rank_tol * knorm {

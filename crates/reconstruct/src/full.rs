@@ -513,9 +513,7 @@ fn heron_refinement(
             &opts,
             factored.as_ref(),
         )?;
-        if made.is_some() {
-            factored = made;
-        }
+        factored = factored.or(made);
         let xn: Vec<f64> = x.iter().zip(&dx).map(|(v, d)| v + d).collect();
         let r_new = residual(&xn);
         let rn_new = norm(&r_new);

@@ -168,18 +168,12 @@ pub(crate) fn solve_with(
         n_cols: n,
         rows: N.rows.iter().map(|r| r.iter().map(|&(c, v)| (c, v * d[c])).collect()).collect(),
     };
-    let made = match reuse {
-        Some(_) => None,
-        None => {
-            let mut f = factor(system, &Ns)?;
-            f.d.clone_from(&d);
-            Some(f)
-        }
+    let mut made = None;
+    let f: &Factored = match reuse {
+        Some(f) => f,
+        None => made.insert(factor(system, &Ns, d.clone())?),
     };
-    let (llt, shift) = match (reuse, &made) {
-        (Some(f), _) | (None, Some(f)) => (&f.llt, f.shift),
-        (None, None) => unreachable!("a factor is made when none is reused"),
-    };
+    let (llt, shift) = (&f.llt, f.shift);
     let detect_rank = options.detect_rank && reuse.is_none();
     // Gershgorin bound of ‖K‖ (rows of K: |K| row sums).
     let knorm = {
@@ -297,9 +291,9 @@ pub(crate) fn solve_with(
     Ok((x, info, made))
 }
 
-/// The sparse Cholesky factor of `K + δI`, `K = N'ᵀ N'` for the column-scaled `N'`, with
+/// The sparse Cholesky factor of `K + δI`, `K = N'ᵀ N'` for `N' = N D` scaled by `d`, with
 /// `δ = 1e-12 · max diag K` raised 1000-fold (up to three times) when the factorisation fails.
-fn factor(system: &'static str, Ns: &RowMatrix) -> Result<Factored> {
+fn factor(system: &'static str, Ns: &RowMatrix, d: Vec<f64>) -> Result<Factored> {
     let n = Ns.n_cols;
     // K = N'ᵀ N' by triplets (duplicates are summed); full symmetric storage.
     let mut trip = Vec::new();
@@ -337,7 +331,7 @@ fn factor(system: &'static str, Ns: &RowMatrix) -> Result<Factored> {
     let Some(llt) = llt else {
         return Err(Error::Factorization { system, reason: last_err });
     };
-    Ok(Factored { d: Vec::new(), llt, shift })
+    Ok(Factored { d, llt, shift })
 }
 
 /// The p smallest eigenpairs of K = N'ᵀN' by block inverse iteration with the shifted factor,

@@ -162,6 +162,7 @@
 mod basis;
 mod eigen;
 mod error;
+mod union_find;
 
 pub mod descriptors;
 pub mod geodesic;

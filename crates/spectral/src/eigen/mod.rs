@@ -207,26 +207,14 @@ pub fn eigs(
 }
 
 /// The number of connected components of the graph of W's off-diagonal entries (union–find
-/// with path halving; `O(nnz)`).
+/// over the stored entries; `O(nnz)`).
 fn graph_components(W: SparseColMatRef<'_, usize, f64>) -> usize {
-    let n = W.nrows();
-    let mut parent: Vec<usize> = (0..n).collect();
-    fn root(parent: &mut [usize], mut v: usize) -> usize {
-        while parent[v] != v {
-            parent[v] = parent[parent[v]];
-            v = parent[v];
-        }
-        v
-    }
-    let mut count = n;
+    let mut sets = crate::union_find::UnionFind::new(W.nrows());
+    let mut count = W.nrows();
     for j in 0..W.ncols() {
         for i in W.row_idx_of_col(j) {
-            if i != j {
-                let (a, b) = (root(&mut parent, i), root(&mut parent, j));
-                if a != b {
-                    parent[a.max(b)] = a.min(b);
-                    count -= 1;
-                }
+            if i != j && sets.union(i, j) {
+                count -= 1;
             }
         }
     }

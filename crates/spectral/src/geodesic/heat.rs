@@ -948,25 +948,14 @@ fn manifold_error(e: &FemError, faces: &[[u32; 3]]) -> Error {
 
 /// Connected components through faces (union–find); isolated vertices get `usize::MAX`.
 fn components(n: usize, faces: &[[u32; 3]]) -> (Vec<usize>, usize) {
-    let mut parent: Vec<usize> = (0..n).collect();
-    fn find(parent: &mut [usize], mut x: usize) -> usize {
-        while parent[x] != x {
-            parent[x] = parent[parent[x]];
-            x = parent[x];
-        }
-        x
-    }
+    let mut sets = crate::union_find::UnionFind::new(n);
     let mut used = vec![false; n];
     for f in faces {
         for &v in f {
             used[v as usize] = true;
         }
-        let r0 = find(&mut parent, f[0] as usize);
         for &v in &f[1..] {
-            let r = find(&mut parent, v as usize);
-            if r != r0 {
-                parent[r] = r0;
-            }
+            sets.union(f[0] as usize, v as usize);
         }
     }
     let mut label = vec![usize::MAX; n];
@@ -974,7 +963,7 @@ fn components(n: usize, faces: &[[u32; 3]]) -> (Vec<usize>, usize) {
     let mut count = 0;
     for v in 0..n {
         if used[v] {
-            let r = find(&mut parent, v);
+            let r = sets.find(v);
             if label[r] == usize::MAX {
                 label[r] = count;
                 count += 1;

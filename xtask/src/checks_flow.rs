@@ -10,8 +10,10 @@
 //!   moved on the target by a random smooth flow, towards the ground-truth functional map and
 //!   towards the functional map of the matching pipeline (`opsurf match`'s `match_shapes`, fast
 //!   ZoomOut on 500 samples), truncated to `k_M × k_N`, without and with the flip guard
-//!   ([`FlipGuard::Count`]); geodesic error, Euclidean continuity and triangle flips before and
-//!   after.
+//!   ([`FlipGuard::Count`], and [`FlipGuard::Faces`] towards the pipeline's map); geodesic
+//!   error, Euclidean continuity, triangle flips before and after, and the flips a flow added
+//!   (triangles flipped after that were not flipped in the start). The perturbation's
+//!   amplitude is `OPSURF_FLOW_AMPLITUDE` (default 0.05; the verify group uses 0.2).
 //! * **Remeshed pairs** (§6.7b): TOSCA remeshed 5k cat pairs (independent connectivity,
 //!   `.vts` ground truth) with the same `C*` (the pipeline's fitted map, WKS + Laplacian
 //!   commutativity): its nearest-neighbour conversion, ICP, ZoomOut, and the flow from a
@@ -40,9 +42,9 @@ use opsurf_mesh_io::TriMesh;
 use opsurf_spectral::geodesic::HeatOptions;
 use opsurf_spectral::{Basis, EigsOptions, laplacian_basis};
 use opsurf_vector_flow::{
-    AdvectConfig, FieldBasis, FieldBasisConfig, FieldKinds, FlipGuard, FlowConfig, FlowInfo, FlowMesh,
-    SmoothConfig, SurfaceMap, advect_map, map_quality, optimize_flow_guarded, smooth_map,
-    smooth_random_coefficients, surface_map_fmap,
+    AdvectConfig, FaceOrientation, FieldBasis, FieldBasisConfig, FieldKinds, FlipGuard, FlowConfig, FlowInfo,
+    FlowMesh, SmoothConfig, SurfaceMap, advect_map, face_orientations, map_quality, optimize_flow_guarded,
+    smooth_map, smooth_random_coefficients, surface_map_fmap,
 };
 use opsurf_viz::{
     Axis, Camera, Coloring, Colormap, Image, RenderOptions, Rgb, Scene, position_colors, scalar_colors,
@@ -64,7 +66,7 @@ pub(crate) struct Sizes {
     pub(crate) iterations: usize,
     /// Rows sampled for geodesic errors.
     pub(crate) n_eval: usize,
-    /// Size of the pipeline's fitted map (k_fit × k_fit).
+    /// Size of the fitted map of the remeshed comparison (k_fit × k_fit).
     pub(crate) k_fit: usize,
     /// ZoomOut's final size (and the pipeline's basis size).
     pub(crate) k_zoomout: usize,
@@ -138,6 +140,8 @@ struct Row {
     error_symmetric: f64,
     /// Flipped image triangles (smooth-normal test) and the number of source faces.
     flipped: usize,
+    /// Flipped image triangles that were not flipped in the flow's initial map (flows only).
+    new_flipped: usize,
     n_faces: usize,
     /// Euclidean continuity: mean edge-length ratio and mean |ratio − 1|.
     continuity: f64,
@@ -161,6 +165,7 @@ impl Row {
             error_rounded: f64::NAN,
             error_symmetric: f64::NAN,
             flipped: 0,
+            new_flipped: 0,
             n_faces: 0,
             continuity: f64::NAN,
             distortion: f64::NAN,
@@ -191,15 +196,24 @@ impl Row {
     }
 }
 
+/// Source faces whose image triangle is flipped under `after` but not under `before`.
+fn new_flips(source: &TriMesh, target: &FlowMesh, before: &SurfaceMap, after: &SurfaceMap) -> Result<usize> {
+    let flipped = FaceOrientation::Flipped;
+    let b = face_orientations(source.faces(), target, before)?;
+    let a = face_orientations(source.faces(), target, after)?;
+    Ok(a.iter().zip(&b).filter(|&(x, y)| *x == flipped && *y != flipped).count())
+}
+
 fn print_rows(title: &str, rows: &[Row]) {
     eprintln!("\n{title}");
     eprintln!(
-        "{:<40} {:>8} {:>8} {:>8} {:>14} {:>7} {:>7} {:>7} {:>7} {:>21} {:>4} {:>7}",
+        "{:<40} {:>8} {:>8} {:>8} {:>14} {:>5} {:>7} {:>7} {:>7} {:>7} {:>21} {:>4} {:>7}",
         "method",
         "err",
         "err rnd",
         "err sym",
         "flipped",
+        "new",
         "cont",
         "dist",
         "g-cont",
@@ -210,13 +224,14 @@ fn print_rows(title: &str, rows: &[Row]) {
     );
     for r in rows {
         eprintln!(
-            "{:<40} {:>8.4} {:>8.4} {:>8.4} {:>6} ({:>5.2}%) {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>9.4} → {:>9.4} {:>4} {:>7.1}",
+            "{:<40} {:>8.4} {:>8.4} {:>8.4} {:>6} ({:>5.2}%) {:>5} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>9.4} → {:>9.4} {:>4} {:>7.1}",
             r.method,
             r.error,
             r.error_rounded,
             r.error_symmetric,
             r.flipped,
             100.0 * r.flipped as f64 / r.n_faces.max(1) as f64,
+            r.new_flipped,
             r.continuity,
             r.distortion,
             r.geo_continuity,
@@ -416,8 +431,10 @@ struct SharedPair<'a> {
     up: Axis,
 }
 
-/// The functional map of the matching pipeline (`opsurf match` with fast ZoomOut) between
-/// `source` (shape 2) and `target` (shape 1): `C_12` (k_source × k_target) and both bases.
+/// The functional map of the matching pipeline (`opsurf match`'s defaults: the 30 × 30 fit
+/// with the orientation and descriptor-commutativity terms, ICP, fast ZoomOut, here up to
+/// `sizes.k_zoomout` on `samples` samples) between `source` (shape 2) and `target` (shape 1):
+/// `C_12` (k_source × k_target) and both bases.
 fn pipeline_map(
     source: &TriMesh,
     target: &TriMesh,
@@ -427,7 +444,6 @@ fn pipeline_map(
     let config = PipelineConfig {
         k_basis: sizes.k_zoomout,
         descriptor_k: sizes.k_zoomout,
-        fit: opsurf_fmap::FitConfig { k1: sizes.k_fit, k2: sizes.k_fit, ..opsurf_fmap::FitConfig::default() },
         zoomout: Some(ZoomOutConfig { k_max: sizes.k_zoomout, step: 5, ..ZoomOutConfig::default() }),
         zoomout_samples: samples,
         ..PipelineConfig::default()
@@ -475,6 +491,7 @@ fn map_improvement(
     let row = |name: &str, m: &SurfaceMap| -> Result<Row> {
         let mut r = Row::new(pair.name, name).quality(&source.tri, &target.mesh, m)?;
         r.error = mean_error(m, &target, &truth, &distances, sizes.n_eval)?;
+        r.new_flipped = new_flips(&source.tri, &target.mesh, &start, m)?;
         Ok(r)
     };
     let mut rows =
@@ -521,6 +538,17 @@ fn map_improvement(
             FlipGuard::Count,
         )?;
         rows.push(row("flow J∇ towards C_match, flip guard", &out_g)?.flow(&info, secs));
+        let (out_f, info, secs) = run_flow_guarded(
+            pair.name,
+            &source,
+            &target,
+            &rotated,
+            &C_star,
+            &start,
+            sizes.iterations,
+            FlipGuard::Faces,
+        )?;
+        rows.push(row("flow J∇ towards C_match, no new flip", &out_f)?.flow(&info, secs));
         out_match = Some(out_rot);
     }
     if figures {
@@ -770,10 +798,15 @@ pub(crate) fn experiments(quick: bool) -> Result<()> {
             up: Axis::Z,
         });
     }
+    // OPSURF_FLOW_AMPLITUDE sets the perturbation's amplitude (default 0.05).
+    let amplitude = match std::env::var("OPSURF_FLOW_AMPLITUDE") {
+        Ok(a) => a.parse::<f64>().with_context(|| format!("OPSURF_FLOW_AMPLITUDE={a}"))?,
+        Err(_) => 0.05,
+    };
     for pair in &pairs {
         if wanted(pair.name) {
             let t = Instant::now();
-            let rows = map_improvement(pair, &sizes, 0.05, true, true)?;
+            let rows = map_improvement(pair, &sizes, amplitude, true, true)?;
             record(
                 &format!("map improvement (§6.7b), {} ({:.0} s)", pair.name, t.elapsed().as_secs_f64()),
                 rows,
@@ -810,7 +843,13 @@ pub(crate) fn experiments(quick: bool) -> Result<()> {
     Ok(())
 }
 
-/// The verify group: a small map improvement on cat0 → cat1 towards the ground-truth map.
+/// Amplitude of the verify group's perturbation (about 0.05 √area of mean error on the hires
+/// cat, more than the pipeline's own point map at k = 30 so that "the flow improves on it" is
+/// a real test).
+const VERIFY_AMPLITUDE: f64 = 0.2;
+
+/// The verify group: map improvement on cat0 → cat1 from a perturbed ground truth, towards the
+/// ground-truth map and towards the matching pipeline's map.
 pub(crate) fn flow_checks(shared: &Path, checks: &mut Vec<Check>) {
     let sizes = Sizes { k_M: 30, k_N: 15, n_eigen: 8, iterations: 6, n_eval: 200, k_fit: 30, k_zoomout: 30 };
     let hires = shared.join("data/tosca/hires");
@@ -820,10 +859,48 @@ pub(crate) fn flow_checks(shared: &Path, checks: &mut Vec<Check>) {
         target: hires.join("cat1.off"),
         up: Axis::Z,
     };
-    match map_improvement(&pair, &sizes, 0.05, false, false) {
+    match map_improvement(&pair, &sizes, VERIFY_AMPLITUDE, true, false) {
         Ok(rows) => {
             let (before, after) = (&rows[0], &rows[2]);
             let find = |m: &str| rows.iter().find(|r| r.method == m);
+            match (
+                find("flow J∇ towards C_match"),
+                rows.iter().find(|r| r.method.starts_with("pipeline point map")),
+            ) {
+                (Some(flowed), Some(pipeline)) => {
+                    checks.push(Check::measured(
+                        "flow cat0→cat1 towards the pipeline's C: geodesic error after / before",
+                        flowed.error / before.error,
+                        0.7,
+                        format!("{:.4} → {:.4}", before.error, flowed.error),
+                    ));
+                    checks.push(Check::measured(
+                        "flow cat0→cat1 towards the pipeline's C: error / the pipeline point map's",
+                        flowed.error / pipeline.error,
+                        0.9,
+                        format!(
+                            "{:.4} against {:.4}; flipped {} against {}; continuity {:.3} against {:.3}",
+                            flowed.error,
+                            pipeline.error,
+                            flowed.flipped,
+                            pipeline.flipped,
+                            flowed.continuity,
+                            pipeline.continuity
+                        ),
+                    ));
+                    checks.push(Check::measured(
+                        "flow cat0→cat1 towards the pipeline's C: flipped triangles after − before",
+                        flowed.flipped as f64 - before.flipped as f64,
+                        0.0,
+                        format!(
+                            "flipped {} → {} (ground truth {})",
+                            before.flipped, flowed.flipped, rows[1].flipped
+                        ),
+                    ));
+                }
+                _ => checks
+                    .push(Check::failed("flow cat0→cat1 towards C_match", &anyhow::anyhow!("row missing"))),
+            }
             if let Some(guarded) = find("flow J∇ towards C_gt, flip guard") {
                 checks.push(Check::measured(
                     "flow cat0→cat1 with flip guard: flipped triangles after − before",
@@ -854,7 +931,8 @@ pub(crate) fn flow_checks(shared: &Path, checks: &mut Vec<Check>) {
             checks.push(Check::measured(
                 "flow cat0→cat1: flipped-triangle fraction after − before",
                 frac(after) - frac(before),
-                // Deterministic −1e-4 here; a little room for other thread counts.
+                // Deterministic −9.0e-3 here (the flow undoes most of the perturbation's
+                // flips); a little room for other thread counts.
                 0.002,
                 format!(
                     "flipped {} → {} of {} (ground truth {}); energy {:.4} → {:.4}",

@@ -527,28 +527,19 @@ fn map_improvement(
         let (out_rot, info, secs) =
             run_flow(pair.name, &source, &target, &rotated, &C_star, &start, sizes.iterations)?;
         rows.push(row("flow J∇ towards C_match", &out_rot)?.flow(&info, secs));
-        let (out_g, info, secs) = run_flow_guarded(
-            pair.name,
-            &source,
-            &target,
-            &rotated,
-            &C_star,
-            &start,
-            sizes.iterations,
-            FlipGuard::Count,
-        )?;
-        rows.push(row("flow J∇ towards C_match, flip guard", &out_g)?.flow(&info, secs));
-        let (out_f, info, secs) = run_flow_guarded(
-            pair.name,
-            &source,
-            &target,
-            &rotated,
-            &C_star,
-            &start,
-            sizes.iterations,
-            FlipGuard::Faces,
-        )?;
-        rows.push(row("flow J∇ towards C_match, no new flip", &out_f)?.flow(&info, secs));
+        for (guard, label) in [(FlipGuard::Count, "flip guard"), (FlipGuard::Faces, "no new flip")] {
+            let (out, info, secs) = run_flow_guarded(
+                pair.name,
+                &source,
+                &target,
+                &rotated,
+                &C_star,
+                &start,
+                sizes.iterations,
+                guard,
+            )?;
+            rows.push(row(&format!("flow J∇ towards C_match, {label}"), &out)?.flow(&info, secs));
+        }
         out_match = Some(out_rot);
     }
     if figures {

@@ -834,6 +834,19 @@ pub(crate) fn experiments(quick: bool) -> Result<()> {
     Ok(())
 }
 
+/// The check "`name`: flipped triangles after − before ≤ 0" of a flow from `before` to `after`.
+fn flip_growth(name: &str, before: &Row, after: &Row) -> Check {
+    Check::measured(
+        format!("{name}: flipped triangles after − before"),
+        after.flipped as f64 - before.flipped as f64,
+        0.0,
+        format!(
+            "flipped {} → {} ({} new); error {:.4} → {:.4}",
+            before.flipped, after.flipped, after.new_flipped, before.error, after.error
+        ),
+    )
+}
+
 /// Amplitude of the verify group's perturbation (about 0.05 √area of mean error on the hires
 /// cat, more than the pipeline's own point map at k = 30 so that "the flow improves on it" is
 /// a real test).
@@ -879,30 +892,14 @@ pub(crate) fn flow_checks(shared: &Path, checks: &mut Vec<Check>) {
                             pipeline.continuity
                         ),
                     ));
-                    checks.push(Check::measured(
-                        "flow cat0→cat1 towards the pipeline's C: flipped triangles after − before",
-                        flowed.flipped as f64 - before.flipped as f64,
-                        0.0,
-                        format!(
-                            "flipped {} → {} (ground truth {})",
-                            before.flipped, flowed.flipped, rows[1].flipped
-                        ),
-                    ));
+                    checks.push(flip_growth("flow cat0→cat1 towards the pipeline's C", before, flowed));
                 }
                 _ => checks
                     .push(Check::failed("flow cat0→cat1 towards C_match", &anyhow::anyhow!("row missing"))),
             }
             if let Some(guarded) = find("flow J∇ towards C_gt, flip guard") {
-                checks.push(Check::measured(
-                    "flow cat0→cat1 with flip guard: flipped triangles after − before",
-                    guarded.flipped as f64 - before.flipped as f64,
-                    // The guard never accepts a step that increases the count.
-                    0.0,
-                    format!(
-                        "flipped {} → {}; error {:.4} → {:.4}",
-                        before.flipped, guarded.flipped, before.error, guarded.error
-                    ),
-                ));
+                // The guard never accepts a step that increases the count.
+                checks.push(flip_growth("flow cat0→cat1 with flip guard", before, guarded));
                 checks.push(Check::measured(
                     "flow cat0→cat1 with flip guard: geodesic error after / before",
                     guarded.error / before.error,

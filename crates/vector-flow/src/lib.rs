@@ -109,25 +109,26 @@
 //!   already has, and it can stop the iteration early.
 //!   Towards the functional map of the matching pipeline (`opsurf match`'s defaults, ZoomOut
 //!   to k = 100, truncated to 60 × 30; start: the ground truth moved by a rotated-gradient flow,
-//!   `cargo xtask flow-experiments`), the rotated-gradient flow lowers the error below both the
-//!   start and the pipeline's own point map: hires cat0 → cat1 0.0234 → 0.0147 (pipeline point
-//!   map 0.0336), michael11 → michael12 0.0214 → 0.0170, or 0.0128 with the flip guard
-//!   (pipeline 0.0152), with 1–4% flipped triangles against the point maps' 6.6–12%. A wrong
-//!   `C*` (a left–right flipped fit) is followed as faithfully, and the error then grows.
+//!   `cargo xtask flow-experiments`) the rotated-gradient flow lowers the error on every pair,
+//!   and with the flip guard below the pipeline's own point map too: hires cat0 → cat1
+//!   0.0234 → 0.0147 unguarded, 0.0187 guarded (pipeline point map 0.0336); horse gallop
+//!   1 → 10 0.0289 → 0.0153 / 0.0150 (0.0155); michael11 → michael12 0.0214 → 0.0170 / 0.0128
+//!   (0.0152); with 1–4% flipped triangles against the point maps' 6.6–12%. A wrong `C*` (a
+//!   left–right flipped fit) is followed as faithfully, and the error then grows.
 //! * Where the flips sit (hires cat1, the 351 flipped triangles of the quick experiment's
 //!   start: the ground truth moved by a rotated-gradient flow of 8 eigenfunctions, amplitude
 //!   0.05). Their corners moved 0.7–5 edge lengths (median 3.5) and apart from each other by
-//!   a median 1.6 edge lengths; the field speeds in the faces
-//!   where neighbouring corners start differ by 10–50% (P1 gradients on irregular triangles),
-//!   and the inverted triangles include slivers (h²/2a of 30–55; median 4.1 against 2.45 over
-//!   all faces), which a relative drift above their height inverts. Only 17 lie within two
-//!   rings of the target's 19 folded faces (faces whose normal opposes the sum of their
-//!   corners' smooth normals: what the ground truth's own 21 "flips" measure). With
-//!   [`FlipGuard::Faces`] (no triangle may become flipped) every trial step towards the
-//!   pipeline's map is refused on that pair (quick sizes) at perturbation amplitudes 0.05 and
-//!   0.2, and at 0.05 still when image triangles whose projected area is below 10⁻³ or 10⁻² of
-//!   their squared longest edge are not counted: each trial, down to 1/32 of the Gauss–Newton step, inverts some
-//!   triangle that was not inverted.
+//!   a median 1.6 edge lengths; the field speeds in the faces where neighbouring corners start
+//!   differ by 10–50% (P1 gradients on irregular triangles), and the inverted triangles include
+//!   slivers (h²/2a of 30–55; median 4.1 against 2.45 over all faces), which a relative drift
+//!   above their height inverts. Only 17 lie within two rings of the target's 19 folded faces
+//!   (faces whose normal opposes the sum of their corners' smooth normals: what the ground
+//!   truth's own 21 "flips" measure). With [`FlipGuard::Faces`] (no triangle may become
+//!   flipped) every trial step towards the pipeline's map is refused on that pair (quick
+//!   sizes) at perturbation amplitudes 0.05 and 0.2, and at 0.05 still when image triangles
+//!   whose projected area is below 10⁻³ or 10⁻² of their squared longest edge are not counted:
+//!   each trial, down to 1/32 of the Gauss–Newton step, inverts some triangle that was not
+//!   inverted.
 //! * [`smooth_map`] gives no homeomorphism guarantee: on the remeshed TOSCA cats (5k vertices,
 //!   `cargo xtask flow-experiments`, C* the 50 × 50 WKS fit) the precise ZoomOut map smoothed
 //!   by 40 steps still has 15–18% flipped image triangles (NN / ICP / ZoomOut vertex maps 7–9%),

@@ -140,7 +140,7 @@ struct Row {
     error_symmetric: f64,
     /// Flipped image triangles (smooth-normal test) and the number of source faces.
     flipped: usize,
-    /// Flipped image triangles that were not flipped in the flow's initial map (flows only).
+    /// Flipped image triangles that were not flipped in the map-improvement start (0 elsewhere).
     new_flipped: usize,
     n_faces: usize,
     /// Euclidean continuity: mean edge-length ratio and mean |ratio − 1|.
@@ -196,12 +196,17 @@ impl Row {
     }
 }
 
-/// Source faces whose image triangle is flipped under `after` but not under `before`.
-fn new_flips(source: &TriMesh, target: &FlowMesh, before: &SurfaceMap, after: &SurfaceMap) -> Result<usize> {
+/// Source faces whose image triangle is flipped under `after` but not in `before` (the
+/// orientations of the reference map, computed once by the caller).
+fn new_flips(
+    source: &TriMesh,
+    target: &FlowMesh,
+    before: &[FaceOrientation],
+    after: &SurfaceMap,
+) -> Result<usize> {
     let flipped = FaceOrientation::Flipped;
-    let b = face_orientations(source.faces(), target, before)?;
     let a = face_orientations(source.faces(), target, after)?;
-    Ok(a.iter().zip(&b).filter(|&(x, y)| *x == flipped && *y != flipped).count())
+    Ok(a.iter().zip(before).filter(|&(x, y)| *x == flipped && *y != flipped).count())
 }
 
 fn print_rows(title: &str, rows: &[Row]) {
@@ -488,10 +493,11 @@ fn map_improvement(
     let v0 = smooth_random_coefficients(&rotated, amplitude, 5);
     let field = rotated.field(&target.mesh, &v0)?;
     let (start, _) = advect_map(&target.mesh, &field, &gt, 1.0, &AdvectConfig::default())?;
+    let start_orientations = face_orientations(source.tri.faces(), &target.mesh, &start)?;
     let row = |name: &str, m: &SurfaceMap| -> Result<Row> {
         let mut r = Row::new(pair.name, name).quality(&source.tri, &target.mesh, m)?;
         r.error = mean_error(m, &target, &truth, &distances, sizes.n_eval)?;
-        r.new_flipped = new_flips(&source.tri, &target.mesh, &start, m)?;
+        r.new_flipped = new_flips(&source.tri, &target.mesh, &start_orientations, m)?;
         Ok(r)
     };
     let mut rows =

@@ -33,7 +33,7 @@ pub(crate) const GROUPS: &[Group] = &[
         run: crate::checks_learning::learning,
     },
     Group {
-        name: "vector-field flow: cat0→cat1 map improvement (§6.7b)",
+        name: "vector-field flow: cat0→cat1 map improvement and remeshed comparison (§6.7b)",
         run: crate::checks_flow::flow_checks,
     },
     Group {

@@ -17,9 +17,10 @@
 //! * **Remeshed pairs** (§6.7b): TOSCA remeshed 5k cat pairs (independent connectivity,
 //!   `.vts` ground truth) with the same `C*` (the pipeline's fitted map, WKS + Laplacian
 //!   commutativity): its nearest-neighbour conversion, ICP, ZoomOut, and the flow from a
-//!   continuous initial map built from ZoomOut (its precise projection, smoothed by 10 or 40
-//!   projected Laplacian steps, [`opsurf_vector_flow::smooth_map`]; the flow from the 40-step
-//!   start runs with the flip guard, [`FlipGuard::Count`]); geodesic error (precise maps:
+//!   continuous initial map built from ZoomOut (its precise projection, smoothed by 10 or
+//!   [`LONG_SMOOTHING`] projected Laplacian steps, [`opsurf_vector_flow::smooth_map`]; the flow
+//!   from the longer-smoothed start runs with and without the flip guard, [`FlipGuard::Count`]);
+//!   geodesic error (precise maps:
 //!   barycentric interpolation of the distance fields) and continuity (Euclidean on the
 //!   continuous maps; geodesic with heat-method distances, approximate at the scale of an edge,
 //!   on the vertex maps and the vertex rounding).
@@ -576,6 +577,16 @@ fn map_improvement(
     Ok(rows)
 }
 
+/// Projected Laplacian steps of the smoother flow start on the remeshed pairs. Measured on
+/// cat0 → cat1, cat2, cat3 (full sizes; geodesic continuity of the guarded flow from this start
+/// against the best of NN, ICP and ZoomOut; error of the guarded flow against ZoomOut's):
+/// 40 steps: 1.5517 / 1.6871, 1.4738 / 1.4084, 1.3267 / 1.3272 (not the best on cat2);
+/// 120 steps: 1.3439 / 1.6871, 1.2763 / 1.4084, 1.1106 / 1.3272, but the guard accepted no
+/// step on cat1 and cat3; 300 steps: 1.2286 / 1.6871, 1.1003 / 1.4084, 0.9156 / 1.3272, the
+/// guarded flow lowering its start's error on every pair (0.1061 → 0.0985, 0.0719 → 0.0705,
+/// 0.0754 → 0.0744; ZoomOut 0.0972, 0.0658, 0.0742).
+const LONG_SMOOTHING: usize = 300;
+
 /// §6.7b on a remeshed pair: NN, ICP, ZoomOut and the flow for the same C*.
 fn remeshed_comparison(
     shared: &Path,
@@ -688,29 +699,36 @@ fn remeshed_comparison(
         surface_row(&format!("flow towards C_zoomout ({}×{}), flip guard", sizes.k_M, sizes.k_N), &out_zo_g)?
             .flow(&info, secs),
     );
-    // A smoother start: 40 smoothing steps instead of 10.
+    // A much smoother start ([`LONG_SMOOTHING`] steps instead of 10).
     let t = Instant::now();
-    let smooth40 = SmoothConfig { iterations: 40, ..SmoothConfig::default() };
-    let init40 = smooth_map(&projected, source.tri.faces(), &target.mesh, &smooth40)?;
-    let mut row = surface_row("ZoomOut precise + 40 smoothing steps", &init40)?;
+    let long = SmoothConfig { iterations: LONG_SMOOTHING, ..SmoothConfig::default() };
+    let init_long = smooth_map(&projected, source.tri.faces(), &target.mesh, &long)?;
+    let mut row = surface_row(&format!("ZoomOut precise + {LONG_SMOOTHING} smoothing steps"), &init_long)?;
     row.seconds = t.elapsed().as_secs_f64();
     rows.push(row);
-    let (out40, info, secs) = run_flow_guarded(
+    let (out_long, info, secs) = run_flow_guarded(
         &experiment,
         &source,
         &target,
         &both,
         &C_zo_t,
-        &init40,
+        &init_long,
         sizes.iterations,
         FlipGuard::Count,
     )?;
     rows.push(
-        surface_row("flow towards C_zoomout from the 40-step start, flip guard", &out40)?.flow(&info, secs),
+        surface_row(
+            &format!("flow towards C_zoomout from the {LONG_SMOOTHING}-step start, flip guard"),
+            &out_long,
+        )?
+        .flow(&info, secs),
     );
-    let (out40_free, info, secs) =
-        run_flow(&experiment, &source, &target, &both, &C_zo_t, &init40, sizes.iterations)?;
-    rows.push(surface_row("flow towards C_zoomout from the 40-step start", &out40_free)?.flow(&info, secs));
+    let (out_long_free, info, secs) =
+        run_flow(&experiment, &source, &target, &both, &C_zo_t, &init_long, sizes.iterations)?;
+    rows.push(
+        surface_row(&format!("flow towards C_zoomout from the {LONG_SMOOTHING}-step start"), &out_long_free)?
+            .flow(&info, secs),
+    );
     if figures {
         let up = Axis::Z;
         let nn = SurfaceMap::from_vertices(r.T_21_fit.T_21(), &target.mesh)?;
@@ -721,8 +739,8 @@ fn remeshed_comparison(
             render_colors(&source.tri, &pulled_back_colors(&nn, &target), "NN of C*", up)?,
             render_colors(&source.tri, &pulled_back_colors(&icp_map, &target), "ICP", up)?,
             render_colors(&source.tri, &pulled_back_colors(&zo_map, &target), "ZoomOut", up)?,
-            render_colors(&source.tri, &pulled_back_colors(&init40, &target), "flow init (40 sm.)", up)?,
-            render_colors(&source.tri, &pulled_back_colors(&out40, &target), "flow (guard)", up)?,
+            render_colors(&source.tri, &pulled_back_colors(&init_long, &target), "flow init (long sm.)", up)?,
+            render_colors(&source.tri, &pulled_back_colors(&out_long, &target), "flow (guard)", up)?,
         ];
         save_panels(&panels, &format!("remeshed_{from}_{to}.png"))?;
     }
@@ -736,11 +754,15 @@ fn position_colors_boxed(target: &Shape) -> Vec<Rgb> {
 }
 
 /// `cargo xtask flow-experiments`: every experiment, with figures and `results.json`.
+/// The sizes of `flow-experiments --quick` (and of the verify group's remeshed comparison).
+const QUICK: Sizes =
+    Sizes { k_M: 30, k_N: 15, n_eigen: 8, iterations: 5, n_eval: 200, k_fit: 30, k_zoomout: 60 };
+
 pub(crate) fn experiments(quick: bool) -> Result<()> {
     let shared = crate::shared::shared_dir()
         .context("the shared data directory was not found (set OPSURF_SHARED or place it at ../shared)")?;
     let sizes = if quick {
-        Sizes { k_M: 30, k_N: 15, n_eigen: 8, iterations: 5, n_eval: 200, k_fit: 30, k_zoomout: 60 }
+        QUICK
     } else {
         Sizes { k_M: 60, k_N: 30, n_eigen: 15, iterations: 20, n_eval: 1000, k_fit: 50, k_zoomout: 100 }
     };
@@ -859,7 +881,8 @@ fn flip_growth(name: &str, before: &Row, after: &Row) -> Check {
 const VERIFY_AMPLITUDE: f64 = 0.2;
 
 /// The verify group: map improvement on cat0 → cat1 from a perturbed ground truth, towards the
-/// ground-truth map and towards the matching pipeline's map.
+/// ground-truth map and towards the matching pipeline's map, and the remeshed comparison on
+/// the 5k cat0 → cat1 at the quick sizes ([`remeshed_checks`]).
 pub(crate) fn flow_checks(shared: &Path, checks: &mut Vec<Check>) {
     let sizes = Sizes { k_M: 30, k_N: 15, n_eigen: 8, iterations: 6, n_eval: 200, k_fit: 30, k_zoomout: 30 };
     let hires = shared.join("data/tosca/hires");
@@ -941,4 +964,50 @@ pub(crate) fn flow_checks(shared: &Path, checks: &mut Vec<Check>) {
         }
         Err(e) => checks.push(Check::failed("flow cat0→cat1 map improvement", &e)),
     }
+    match remeshed_comparison(shared, "cat0", "cat1", &QUICK, false) {
+        Ok(rows) => remeshed_checks(&rows, checks),
+        Err(e) => checks.push(Check::failed("flow remeshed cat0→cat1", &e)),
+    }
+}
+
+/// The verify checks of the remeshed comparison: the guarded flow from the smoother start has
+/// the best continuity (Euclidean and geodesic) of all the maps, and improves on its start.
+fn remeshed_checks(rows: &[Row], checks: &mut Vec<Check>) {
+    let name = "flow remeshed cat0→cat1";
+    let find = |prefix: &str| rows.iter().find(|r| r.method.starts_with(prefix));
+    let vertex: Vec<&Row> = ["NN of C*", "ICP", "ZoomOut →"].iter().filter_map(|p| find(p)).collect();
+    let start = find(&format!("ZoomOut precise + {LONG_SMOOTHING} smoothing steps"));
+    let guarded = find(&format!("flow towards C_zoomout from the {LONG_SMOOTHING}-step start, flip guard"));
+    let (Some(start), Some(guarded), 3) = (start, guarded, vertex.len()) else {
+        checks.push(Check::failed(name, &anyhow::anyhow!("row missing")));
+        return;
+    };
+    let best = |value: fn(&Row) -> f64| {
+        vertex
+            .iter()
+            .map(|r| (value(r), r.method.as_str()))
+            .fold((f64::INFINITY, ""), |a, b| if b.0 < a.0 { b } else { a })
+    };
+    for (what, value) in [
+        ("geodesic continuity", (|r: &Row| r.geo_continuity) as fn(&Row) -> f64),
+        ("Euclidean continuity", |r: &Row| r.continuity),
+    ] {
+        let (b, method) = best(value);
+        checks.push(Check::measured(
+            format!("{name}: {what} of the guarded flow / the best of NN, ICP, ZoomOut"),
+            value(guarded) / b,
+            1.0,
+            format!("{:.4} against {b:.4} ({method}); its start {:.4}", value(guarded), value(start)),
+        ));
+    }
+    let zoomout = vertex[2];
+    checks.push(Check::measured(
+        format!("{name}: geodesic error of the guarded flow / its start's"),
+        guarded.error / start.error,
+        1.0,
+        format!(
+            "{:.4} → {:.4}; ZoomOut {:.4}, ICP {:.4}",
+            start.error, guarded.error, zoomout.error, vertex[1].error
+        ),
+    ));
 }

@@ -384,9 +384,18 @@ fn pipeline_config(args: &MatchArgs) -> PipelineConfig {
         zoomout_k0: args.zoomout_k0,
         zoomout_samples: (args.zoomout_samples > 0).then_some(args.zoomout_samples),
         icp_samples: (args.icp_samples > 0).then_some(args.icp_samples),
-        reverse_map: true,
+        // With fast ZoomOut the written map is re-projected from the final point map and the
+        // reverse map computed from that ([`pipeline_outcome`]): the pipeline's own would be
+        // thrown away.
+        reverse_map: !replaces_final_fmap(args),
         ..defaults
     }
+}
+
+/// Whether [`pipeline_outcome`] replaces the pipeline's final functional map by the projection
+/// of its final point map (fast ZoomOut ran).
+fn replaces_final_fmap(args: &MatchArgs) -> bool {
+    args.model.is_none() && !args.no_zoomout && args.zoomout_samples > 0
 }
 
 /// A stage counter for the spinner.
@@ -433,14 +442,22 @@ fn pipeline_outcome(
     // so that fmap.txt, map.txt and the reverse map agree (C = diag(±1) exactly for a
     // permuted isometric copy).
     let fmap_from_final_map = config.zoomout_samples.is_some() && result.info.zoomout.is_some();
-    if fmap_from_final_map {
+    let mut t_reverse = result.info.timings.reverse_point_map;
+    let mut total = result.info.timings.total;
+    if fmap_from_final_map || result.T_12.is_none() {
+        let t0 = std::time::Instant::now();
         let (A1, A2) = (mass(target, MassKind::Lumped), mass(source, MassKind::Lumped));
         let b1 = ShapeBasis::from_basis(&result.basis1, A1.as_ref())?;
         let b2 = ShapeBasis::from_basis(&result.basis2, A2.as_ref())?;
-        let (k1, k2) = (result.C_12.k1(), result.C_12.k2());
-        let C = p2p_to_fmap(&result.T_21, &b1, &b2, k1, k2)?;
-        result.T_12 = Some(reverse_point_map(&C, &b1, &b2)?);
-        result.C_12 = C;
+        if fmap_from_final_map {
+            let (k1, k2) = (result.C_12.k1(), result.C_12.k2());
+            result.C_12 = p2p_to_fmap(&result.T_21, &b1, &b2, k1, k2)?;
+        }
+        result.T_12 = Some(reverse_point_map(&result.C_12, &b1, &b2)?);
+        // The projection and the reverse map count as the pipeline's reverse-map stage.
+        let dt = t0.elapsed().as_secs_f64();
+        t_reverse += dt;
+        total += dt;
     }
     let info = &result.info;
     let t = &info.timings;
@@ -485,8 +502,8 @@ fn pipeline_outcome(
         "initial_point_map": t.initial_point_map,
         "icp": t.icp,
         "zoomout": t.zoomout,
-        "reverse_point_map": t.reverse_point_map,
-        "pipeline_total": t.total,
+        "reverse_point_map": t_reverse,
+        "pipeline_total": total,
     });
     let zoomout_steps: Vec<Value> = info
         .zoomout
@@ -536,7 +553,7 @@ fn pipeline_outcome(
         timings,
         energies,
         eigensolver_max_residual: Some([info.eigs[0].max_residual, info.eigs[1].max_residual]),
-        total_seconds: t.total,
+        total_seconds: total,
         confidence: None,
     })
 }

@@ -131,14 +131,17 @@
 //!   inverted.
 //! * [`smooth_map`] gives no homeomorphism guarantee: on the remeshed TOSCA cats (5k vertices,
 //!   `cargo xtask flow-experiments`, C* the 50 × 50 WKS fit) the precise ZoomOut map smoothed
-//!   by 40 steps still has 15–18% flipped image triangles (NN / ICP / ZoomOut vertex maps 7–9%),
-//!   although its edge-length continuity is the best of all maps. The guarded flow from it
-//!   keeps that continuity (cat0 → cat1: Euclidean mean edge ratio 1.37 against ICP 1.67,
-//!   ZoomOut 1.84, NN 2.19; error 0.0898 against 0.087 / 0.097 / 0.184) but on cat0 → cat2 and
-//!   cat0 → cat3 the guard refuses every step (the map stays the smoothed start); unguarded, the
-//!   flow lowers the energy by 35–55% and the error slightly and loses part of the continuity
-//!   (1.31–1.65), still ahead of ZoomOut and NN. On geodesic continuity ICP is level with or
-//!   ahead of the flow on cat2 and cat3.
+//!   by 300 steps still has 10–13% flipped image triangles (NN / ICP / ZoomOut vertex maps 7–9%),
+//!   although its continuity is the best of all maps. The guarded flow from it keeps that
+//!   continuity and lowers the start's error on every pair. Geodesic continuity (mean edge
+//!   ratio with heat distances; best of NN, ICP, ZoomOut in brackets): cat0 → cat1 1.229
+//!   (ICP 1.687), cat0 → cat2 1.100 (ICP 1.408), cat0 → cat3 0.916 (ICP 1.327). Error: 0.1061
+//!   → 0.0985, 0.0719 → 0.0705 and 0.0754 → 0.0744, against ZoomOut's 0.0972, 0.0658 and 0.0742
+//!   (ICP 0.0870, 0.0741, 0.0810). Unguarded, the flow from the same start has the lowest error
+//!   of all maps on cat2 and cat3 (0.0620, 0.0698; cat1 0.0902). It gives up part of the
+//!   continuity (geodesic 1.697, 1.395, 1.315), still ahead of ZoomOut and NN, and ahead of ICP
+//!   except on cat1 (1.687). With 40 smoothing steps instead, ICP had the better geodesic
+//!   continuity on cat2; with 120, the guard refused every step on cat1 and cat3.
 //! * Fields are stationary within an outer iteration; a map is the composition of one flow
 //!   per accepted iteration.
 //! * Genus > 0 lacks the harmonic fields; boundaries break the antisymmetry of rotated

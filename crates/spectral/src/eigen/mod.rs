@@ -412,16 +412,22 @@ fn remeasure(
         let mut ap = AP.as_mut().subcols_mut(0, c);
         sparse_dense_matmul(wp.rb_mut(), Accum::Replace, W, p, 1.0, par);
         mass.apply(p, ap.rb_mut(), par);
-        lanczos::gemm_tn(G.as_mut().subcols_mut(0, c), Phi, ap.rb(), par.degree().max(1));
+        // The Gram matrix is symmetric: when every pair is measured in ascending order (as
+        // `accuracy` does), the rows up to the chunk's last pair fill the upper triangle and
+        // their transposes the lower one. A subset needs its whole rows and columns.
+        let all = cols.len() == Phi.ncols() && cols.iter().enumerate().all(|(i, &j)| i == j);
+        let rows = if all { chunk[c - 1] + 1 } else { Phi.ncols() };
+        let mut g = G.as_mut().submatrix_mut(0, 0, rows, c);
+        lanczos::gemm_tn(g.rb_mut(), Phi.subcols(0, rows), ap.rb(), par.degree().max(1));
         for (jj, &j) in chunk.iter().enumerate() {
-            for i in 0..Phi.ncols() {
+            for i in 0..rows {
                 acc.gram[(i, j)] = G[(i, jj)];
                 acc.gram[(j, i)] = G[(i, jj)];
             }
             let l = Lambda[j];
+            let (w, a) = (lanczos::col(wp.rb(), jj), lanczos::col(ap.rb(), jj));
             let (mut r2, mut w2, mut a2, mut p2) = (0.0, 0.0, 0.0, 0.0);
-            for i in 0..n {
-                let (w, a, p) = (wp[(i, jj)], ap[(i, jj)], Phi[(i, j)]);
+            for ((&w, &a), &p) in w.iter().zip(a).zip(lanczos::col(P.as_ref(), jj)) {
                 r2 += (w - l * a) * (w - l * a);
                 w2 += w * w;
                 a2 += a * a;
@@ -434,5 +440,62 @@ fn remeasure(
             acc.residuals[j] =
                 if l.abs() > NULL_MODE * lambda_max { r / (w2.sqrt() + l.abs() * a2.sqrt()) } else { 0.0 };
         }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use opsurf_fem_operators::{MassKind, mass, stiffness};
+    use opsurf_mesh_io::generate::icosphere;
+
+    /// `Φᵀ A Φ` and the residuals computed directly, on columns that are neither eigenvectors
+    /// nor A-orthonormal (so that every Gram entry matters), with more columns than one chunk.
+    #[test]
+    fn accuracy_matches_a_direct_computation_in_full_and_for_a_subset() {
+        let m = icosphere(2);
+        let (W, A) = (stiffness(&m), mass(&m, MassKind::Galerkin));
+        let n = m.n_vertices();
+        let k = 37;
+        let mut Phi =
+            Mat::from_fn(n, k, |i, j| (((i * 7 + j * 13) % 29) as f64 / 29.0 - 0.4) * (1.0 + j as f64));
+        let Lambda: Vec<f64> = (0..k).map(|j| 0.5 * j as f64).collect();
+        let mass_op = MassOp::Sparse(A.as_ref());
+        let direct = |Phi: &Mat<f64>| {
+            let AP = A.as_ref() * Phi.as_ref();
+            let WP = W.as_ref() * Phi.as_ref();
+            let gram = Phi.transpose() * &AP;
+            let res: Vec<f64> = (0..k)
+                .map(|j| {
+                    let r: f64 = (0..n).map(|i| (WP[(i, j)] - Lambda[j] * AP[(i, j)]).powi(2)).sum();
+                    let w: f64 = (0..n).map(|i| WP[(i, j)].powi(2)).sum();
+                    let a: f64 = (0..n).map(|i| AP[(i, j)].powi(2)).sum();
+                    if j == 0 { 0.0 } else { r.sqrt() / (w.sqrt() + Lambda[j] * a.sqrt()) }
+                })
+                .collect();
+            (gram, res)
+        };
+        let check = |acc: &Accuracy, Phi: &Mat<f64>| {
+            let (gram, res) = direct(Phi);
+            let scale = gram.norm_max();
+            for j in 0..k {
+                for i in 0..k {
+                    assert!((acc.gram[(i, j)] - gram[(i, j)]).abs() <= 1e-12 * scale, "gram ({i}, {j})");
+                }
+                assert!((acc.residuals[j] - res[j]).abs() <= 1e-12 * res[j].max(1e-300), "residual {j}");
+            }
+        };
+        let mut acc = accuracy(W.as_ref(), &mass_op, &Lambda, Phi.as_ref(), Par::Seq);
+        check(&acc, &Phi);
+        // Change a few columns, re-measure only them: every entry must again be current.
+        let J = [3usize, 20, 21];
+        for &j in &J {
+            for i in 0..n {
+                Phi[(i, j)] += 0.01 * ((i % 5) as f64 - 2.0);
+            }
+        }
+        remeasure(W.as_ref(), &mass_op, &Lambda, Phi.as_ref(), &J, Par::Seq, &mut acc);
+        check(&acc, &Phi);
     }
 }

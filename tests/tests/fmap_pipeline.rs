@@ -58,12 +58,18 @@ fn permutation(n: usize, seed: u64) -> Vec<u32> {
     p
 }
 
-/// The copy of `mesh` whose vertex `i` is vertex `perm[i]` of `mesh`, rotated and translated.
-fn permuted_moved_copy(mesh: &TriMesh, perm: &[u32]) -> TriMesh {
+/// The inverse permutation.
+fn inverse(perm: &[u32]) -> Vec<u32> {
     let mut inverse = vec![0u32; perm.len()];
     for (i, &p) in perm.iter().enumerate() {
         inverse[p as usize] = i as u32;
     }
+    inverse
+}
+
+/// The copy of `mesh` whose vertex `i` is vertex `perm[i]` of `mesh`, rotated and translated.
+fn permuted_moved_copy(mesh: &TriMesh, perm: &[u32]) -> TriMesh {
+    let inverse = inverse(perm);
     let (c, s) = (0.8_f64.cos(), 0.8_f64.sin());
     let positions: Vec<[f64; 3]> = perm
         .iter()
@@ -135,10 +141,7 @@ fn a_permuted_rigidly_moved_copy_gives_diag_pm1_and_the_permutation() {
     let result = run(&mesh, &copy);
     assert_eq!(result.T_21.T_21(), perm.as_slice(), "final T_21 is the permutation");
     assert_eq!(result.T_21_fit.T_21(), perm.as_slice(), "initial T_21 is the permutation");
-    let mut inverse = vec![0u32; perm.len()];
-    for (i, &p) in perm.iter().enumerate() {
-        inverse[p as usize] = i as u32;
-    }
+    let inverse = inverse(&perm);
     assert_eq!(result.T_12.as_ref().expect("reverse map").T_21(), inverse.as_slice(), "T_12 = perm⁻¹");
     let (off, min_diag) = distance_to_signed_identity(result.C_12.C_12());
     assert!(off < 1e-6 && min_diag > 0.999_999, "C_12 is not diag(±1): {off:.3e}, min |C_ii| {min_diag}");
@@ -153,6 +156,36 @@ fn a_permuted_rigidly_moved_copy_gives_diag_pm1_and_the_permutation() {
             assert!((CtC[(i, j)] - e).abs() < 1e-9);
         }
     }
+}
+
+/// Fast ZoomOut ends with the dense step (`final_projection`): the final map is the
+/// A-weighted projection of ZoomOut's point map, exactly diag(±1) for a permuted copy, and both
+/// point maps (one shared product) are exactly the permutation and its inverse. Without the
+/// step, the final map is the sampled least-squares fit.
+#[test]
+fn fast_zoomout_ends_with_the_projected_map_and_exact_point_maps() {
+    let mesh = mesh();
+    let perm = permutation(mesh.n_vertices(), 0x51ed_2701);
+    let copy = permuted_moved_copy(&mesh, &perm);
+    let fast = PipelineConfig { zoomout_samples: Some(120), ..config() };
+    let mut started = Vec::new();
+    let mut progress = |e: opsurf_fmap::Event| {
+        if let opsurf_fmap::Event::Started(s) = e {
+            started.push(s);
+        }
+    };
+    let result = match_shapes(&mesh, &copy, &fast, &mut progress).expect("the pipeline runs");
+    assert_eq!(started[started.len() - 2..], [Stage::ZoomOut, Stage::FinalMap], "{started:?}");
+    assert!(result.info.timings.final_map > 0.0 && result.info.timings.reverse_point_map == 0.0);
+    assert_eq!(result.T_21.T_21(), perm.as_slice(), "T_21 is the permutation");
+    let inverse = inverse(&perm);
+    assert_eq!(result.T_12.as_ref().expect("reverse map").T_21(), inverse.as_slice(), "T_12 = perm⁻¹");
+    let (off, min_diag) = distance_to_signed_identity(result.C_12.C_12());
+    assert!(off < 1e-9 && min_diag > 0.999_999_999, "C_12 is not diag(±1): {off:.3e}");
+    let sampled = PipelineConfig { final_projection: false, ..fast };
+    let plain = match_shapes(&mesh, &copy, &sampled, &mut NoProgress).expect("the pipeline runs");
+    let (off_sampled, _) = distance_to_signed_identity(plain.C_12.C_12());
+    assert!(off_sampled > 1e3 * off.max(1e-15), "the sampled fit is approximate: {off_sampled:.3e}");
 }
 
 #[test]

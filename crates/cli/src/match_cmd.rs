@@ -49,10 +49,9 @@ use crate::progress::Spinner;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use faer::Mat;
-use opsurf_fem_operators::{MassKind, mass};
 use opsurf_fmap::{
     Event, FitConfig, FunctionalMap, MatchResult, P2pMethod, PipelineConfig, PointMap, ShapeBasis,
-    ZoomOutConfig, match_shapes, p2p_to_fmap, reverse_point_map,
+    ZoomOutConfig, match_shapes, reverse_point_map,
 };
 use opsurf_learning::{MatchOptions, Model, Refinement, match_with_model};
 use opsurf_mesh_io::TriMesh;
@@ -384,18 +383,9 @@ fn pipeline_config(args: &MatchArgs) -> PipelineConfig {
         zoomout_k0: args.zoomout_k0,
         zoomout_samples: (args.zoomout_samples > 0).then_some(args.zoomout_samples),
         icp_samples: (args.icp_samples > 0).then_some(args.icp_samples),
-        // With fast ZoomOut the written map is re-projected from the final point map and the
-        // reverse map computed from that ([`pipeline_outcome`]): the pipeline's own would be
-        // thrown away.
-        reverse_map: !replaces_final_fmap(args),
+        reverse_map: true,
         ..defaults
     }
-}
-
-/// Whether [`pipeline_outcome`] replaces the pipeline's final functional map by the projection
-/// of its final point map (fast ZoomOut ran).
-fn replaces_final_fmap(args: &MatchArgs) -> bool {
-    args.model.is_none() && !args.no_zoomout && args.zoomout_samples > 0
 }
 
 /// A stage counter for the spinner.
@@ -413,7 +403,9 @@ fn run_pipeline(
 ) -> Result<Outcome> {
     let config = pipeline_config(args);
     let (n1, n2) = (target.n_vertices(), source.n_vertices());
-    let n_stages = 4 + usize::from(config.icp.is_some()) + usize::from(config.zoomout.is_some());
+    // Bases, descriptors, fit, initial map, [ICP], [ZoomOut], then the final step (after fast
+    // ZoomOut) or the reverse map.
+    let n_stages = 5 + usize::from(config.icp.is_some()) + usize::from(config.zoomout.is_some());
     let mut done = 0;
     let mut on_event = |event: Event| match event {
         Event::Started(stage) => {
@@ -426,39 +418,15 @@ fn run_pipeline(
         Event::Finished { .. } => {}
     };
     let result = match_shapes(target, source, &config, &mut on_event).context("matching failed")?;
-    pipeline_outcome(args, &config, result, source, target)
+    pipeline_outcome(args, &config, result)
 }
 
-fn pipeline_outcome(
-    args: &MatchArgs,
-    config: &PipelineConfig,
-    mut result: MatchResult,
-    source: &TriMesh,
-    target: &TriMesh,
-) -> Result<Outcome> {
-    // Fast ZoomOut fits its last map on the samples by least squares, which is only
-    // approximate where a sample's image is not itself a sample (always, between differently
-    // sampled shapes). Write instead the A-weighted projection of the final dense point map,
-    // so that fmap.txt, map.txt and the reverse map agree (C = diag(±1) exactly for a
+fn pipeline_outcome(args: &MatchArgs, config: &PipelineConfig, result: MatchResult) -> Result<Outcome> {
+    // With fast ZoomOut the pipeline ends with its dense step (`final_projection`): map.txt is
+    // the conversion of the projection of ZoomOut's point map, the reverse map comes from the
+    // same product, and the written fmap is the projection of map.txt (diag(±1) exactly for a
     // permuted isometric copy).
-    let fmap_from_final_map = config.zoomout_samples.is_some() && result.info.zoomout.is_some();
-    let mut t_reverse = result.info.timings.reverse_point_map;
-    let mut total = result.info.timings.total;
-    if fmap_from_final_map || result.T_12.is_none() {
-        let t0 = std::time::Instant::now();
-        let (A1, A2) = (mass(target, MassKind::Lumped), mass(source, MassKind::Lumped));
-        let b1 = ShapeBasis::from_basis(&result.basis1, A1.as_ref())?;
-        let b2 = ShapeBasis::from_basis(&result.basis2, A2.as_ref())?;
-        if fmap_from_final_map {
-            let (k1, k2) = (result.C_12.k1(), result.C_12.k2());
-            result.C_12 = p2p_to_fmap(&result.T_21, &b1, &b2, k1, k2)?;
-        }
-        result.T_12 = Some(reverse_point_map(&result.C_12, &b1, &b2)?);
-        // The projection and the reverse map count as the pipeline's reverse-map stage.
-        let dt = t0.elapsed().as_secs_f64();
-        t_reverse += dt;
-        total += dt;
-    }
+    let fmap_from_final_map = result.info.timings.final_map > 0.0;
     let info = &result.info;
     let t = &info.timings;
     let settings = json!({
@@ -488,7 +456,7 @@ fn pipeline_outcome(
         "zoomout_samples": config.zoomout_samples,
         "icp_samples": config.icp_samples,
         "fmap_written": if fmap_from_final_map {
-            "A-weighted projection of the final point map (fast ZoomOut's sample fit is approximate)"
+            "A-weighted projection of the final point map (after fast ZoomOut, whose sample fit is approximate, and one dense step)"
         } else {
             "the pipeline's final functional map"
         },
@@ -502,8 +470,9 @@ fn pipeline_outcome(
         "initial_point_map": t.initial_point_map,
         "icp": t.icp,
         "zoomout": t.zoomout,
-        "reverse_point_map": t_reverse,
-        "pipeline_total": total,
+        "final_map": t.final_map,
+        "reverse_point_map": t.reverse_point_map,
+        "pipeline_total": t.total,
     });
     let zoomout_steps: Vec<Value> = info
         .zoomout
@@ -553,7 +522,7 @@ fn pipeline_outcome(
         timings,
         energies,
         eigensolver_max_residual: Some([info.eigs[0].max_residual, info.eigs[1].max_residual]),
-        total_seconds: total,
+        total_seconds: t.total,
         confidence: None,
     })
 }

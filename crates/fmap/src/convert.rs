@@ -187,6 +187,39 @@ pub(crate) fn fmap_to_p2p_neighbors(
     }
 }
 
+/// Both point maps of `C_12` (k2 × k1) from one product: the standard conversion `T_21`
+/// (nearest rows of `Φ1 C_12ᵀ` to each `Φ2(y)`) and the reverse map `T_12` of
+/// [`crate::reverse_point_map`] (nearest rows of `Φ2 C_12` to each `Φ1(x)`), which share the
+/// products `Φ1 C_12ᵀ Φ2ᵀ` ([`crate::nn::nearest_neighbors_two_way`]). Equal to the two
+/// conversions run separately.
+///
+/// # Errors
+/// [`Error::BasisTooSmall`] when a basis has fewer functions than `C_12` needs; the errors of
+/// [`crate::nn::nearest_neighbors_two_way`].
+pub(crate) fn fmap_to_p2p_two_way(
+    C_12: &FunctionalMap,
+    basis1: &ShapeBasis<'_>,
+    basis2: &ShapeBasis<'_>,
+) -> Result<(PointMap, PointMap)> {
+    let (k2, k1) = (C_12.k2(), C_12.k1());
+    let C = C_12.C_12();
+    let Phi1 = basis1.leading(k1, 1)?;
+    let Phi2 = basis2.leading(k2, 2)?;
+    let par = get_global_parallelism();
+    let mut emb1 = Mat::<f64>::zeros(Phi1.nrows(), k2);
+    matmul(emb1.as_mut(), Accum::Replace, Phi1, C.transpose(), 1.0, par);
+    let mut emb2 = Mat::<f64>::zeros(Phi2.nrows(), k1);
+    matmul(emb2.as_mut(), Accum::Replace, Phi2, C, 1.0, par);
+    // Each embedding's rounding moves a cross product by at most (k + 2) ε ‖Φ1(x)‖ ‖C‖_F ‖Φ2(y)‖.
+    let gamma = 2.0 * (k1 + k2 + 4) as f64 * f64::EPSILON * C.norm_l2();
+    let (forward, reverse) =
+        crate::nn::nearest_neighbors_two_way(Phi2, emb1.as_ref(), Phi1, emb2.as_ref(), gamma)?;
+    Ok((
+        PointMap::new(forward.index, basis1.n_vertices())?,
+        PointMap::new(reverse.index, basis2.n_vertices())?,
+    ))
+}
+
 fn check_point_map(
     operation: &'static str,
     T_21: &PointMap,

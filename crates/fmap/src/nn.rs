@@ -81,10 +81,7 @@ pub fn nearest_neighbors(queries: MatRef<'_, f64>, points: MatRef<'_, f64>) -> R
         return Ok(Neighbors { index: Vec::new(), sq_dist: Vec::new() });
     }
     // Row-major f64 copies for the norms and the exact recomputation.
-    let p_rows: Vec<f64> =
-        (0..n).flat_map(|i| (0..d).map(move |l| (i, l))).map(|(i, l)| points[(i, l)]).collect();
-    let q_rows: Vec<f64> =
-        (0..m).flat_map(|j| (0..d).map(move |l| (j, l))).map(|(j, l)| queries[(j, l)]).collect();
+    let (p_rows, q_rows) = (row_major(points), row_major(queries));
     // The screening GEMM runs in f32 (twice the f64 throughput) unless squares could overflow
     // f32; its rounding (inputs and products) is covered by the candidate window.
     let max_abs = p_rows.iter().chain(&q_rows).fold(0.0_f64, |a, &b| a.max(b.abs()));
@@ -92,11 +89,130 @@ pub fn nearest_neighbors(queries: MatRef<'_, f64>, points: MatRef<'_, f64>) -> R
         let P = Mat::from_fn(n, d, |i, l| points[(i, l)] as f32);
         let Q = Mat::from_fn(m, d, |j, l| queries[(j, l)] as f32);
         let scale = 2.0 * (d as f64 + 8.0) * f64::from(f32::EPSILON);
-        Ok(screen(P.as_ref(), Q.as_ref(), &p_rows, &q_rows, scale))
+        Ok(screen(P.as_ref(), Q.as_ref(), &p_rows, &q_rows, scale, None).0)
     } else {
         let scale = 2.0 * (d as f64 + 4.0) * f64::EPSILON;
-        Ok(screen(points, queries, &p_rows, &q_rows, scale))
+        Ok(screen(points, queries, &p_rows, &q_rows, scale, None).0)
     }
+}
+
+/// Both directions between two point sets from one product: for each row `j` of `queries`
+/// (m × d) its nearest row of `points` (n × d), and for each row `i` of `reverse_queries`
+/// (n × dr, one per point) its nearest row of `reverse_points` (m × dr, one per query), when
+/// the two pairs have the same cross products:
+///
+/// ```text
+/// |points_i · queries_j − reverse_queries_i · reverse_points_j| ≤ γ ‖reverse_queries_i‖ ‖queries_j‖
+/// ```
+///
+/// with `γ = cross_tolerance` (the rounding of how the caller formed them). The functional-map
+/// case: `queries = Φ2`, `points = Φ1 C_12ᵀ`, `reverse_queries = Φ1`, `reverse_points = Φ2 C_12`
+/// give the standard conversion `T_21` and the reverse map `T_12` of [`crate::reverse_point_map`]
+/// for the cost of one product (the products `Φ1 C_12ᵀ Φ2ᵀ` are shared). Both directions are
+/// exact as [`nearest_neighbors`] is (smallest index on exact ties); the reverse window also
+/// covers `γ`.
+///
+/// # Errors
+/// As [`nearest_neighbors`], for either direction; [`Error::ShapeMismatch`] when the reverse
+/// matrices do not have one row per point / query; [`Error::InvalidParameter`] for a negative
+/// or NaN `cross_tolerance`.
+pub fn nearest_neighbors_two_way(
+    queries: MatRef<'_, f64>,
+    points: MatRef<'_, f64>,
+    reverse_queries: MatRef<'_, f64>,
+    reverse_points: MatRef<'_, f64>,
+    cross_tolerance: f64,
+) -> Result<(Neighbors, Neighbors)> {
+    let (n, d) = points.shape();
+    let (m, dr) = (queries.nrows(), reverse_points.ncols());
+    if queries.ncols() != d {
+        return Err(mismatch(
+            "nearest_neighbors_two_way",
+            "queries",
+            queries.shape(),
+            "points",
+            points.shape(),
+        ));
+    }
+    if reverse_queries.nrows() != n || reverse_queries.ncols() != dr || reverse_points.nrows() != m {
+        return Err(mismatch(
+            "nearest_neighbors_two_way",
+            "reverse_queries",
+            reverse_queries.shape(),
+            "reverse_points",
+            reverse_points.shape(),
+        ));
+    }
+    if cross_tolerance.is_nan() || cross_tolerance < 0.0 {
+        return Err(Error::InvalidParameter {
+            name: "cross_tolerance",
+            value: cross_tolerance,
+            expected: "a value ≥ 0",
+        });
+    }
+    if n == 0 || m == 0 {
+        return Err(Error::Empty { what: "point set" });
+    }
+    if d == 0 || dr == 0 {
+        return Err(Error::Empty { what: "embedding dimension" });
+    }
+    if u32::try_from(n.max(m) - 1).is_err() {
+        return Err(Error::TooManyVertices { n_vertices: n.max(m) });
+    }
+    check_finite("points", points)?;
+    check_finite("queries", queries)?;
+    check_finite("reverse_queries", reverse_queries)?;
+    check_finite("reverse_points", reverse_points)?;
+    let (p_rows, q_rows, pr_rows, qr_rows) =
+        (row_major(points), row_major(queries), row_major(reverse_queries), row_major(reverse_points));
+    let sq = |r: &[f64]| r.iter().map(|x| x * x).sum::<f64>();
+    let qr_norm: Vec<f64> = qr_rows.chunks_exact(dr).map(sq).collect();
+    let qr_max = qr_norm.iter().fold(0.0_f64, |a, &b| a.max(b));
+    let q_max = q_rows.chunks_exact(d).map(sq).fold(0.0_f64, f64::max);
+    let max_abs = p_rows.iter().chain(&q_rows).chain(&qr_rows).fold(0.0_f64, |a, &b| a.max(b.abs()));
+    let f32_screen = max_abs <= F32_SAFE;
+    let eps = if f32_screen { f64::from(f32::EPSILON) } else { f64::EPSILON };
+    // The reverse expanded value ‖Qr_j‖² − 2 H_ij carries the rounding of ‖Qr_j‖² (dr ε), of the
+    // product (d ε ‖P_i‖ ‖Q_j‖, inputs included), of the subtraction, and the caller's γ; twice
+    // that bound (the minimum's error and the candidate's) with room to spare.
+    let scale_r = 2.0 * ((d + dr) as f64 + 8.0) * eps;
+    let windows: Vec<f64> = p_rows
+        .chunks_exact(d)
+        .zip(pr_rows.chunks_exact(dr))
+        .map(|(p, pr)| {
+            scale_r * (3.0 * qr_max + 2.0 * sq(p) + 2.0 * q_max)
+                + 4.0 * cross_tolerance * (sq(pr) * q_max).sqrt()
+        })
+        .collect();
+    if f32_screen {
+        let P = Mat::from_fn(n, d, |i, l| points[(i, l)] as f32);
+        let Q = Mat::from_fn(m, d, |j, l| queries[(j, l)] as f32);
+        let rev = ReverseScreen {
+            qr_norm: qr_norm.iter().map(|&x| x as f32).collect(),
+            windows,
+            pr_rows: &pr_rows,
+            qr_rows: &qr_rows,
+            dr,
+        };
+        let scale = 2.0 * (d as f64 + 8.0) * eps;
+        let (f, b) = screen(P.as_ref(), Q.as_ref(), &p_rows, &q_rows, scale, Some(&rev));
+        Ok((f, b.expect("the reverse screen was requested")))
+    } else {
+        let rev = ReverseScreen { qr_norm, windows, pr_rows: &pr_rows, qr_rows: &qr_rows, dr };
+        let scale = 2.0 * (d as f64 + 4.0) * eps;
+        let (f, b) = screen(points, queries, &p_rows, &q_rows, scale, Some(&rev));
+        Ok((f, b.expect("the reverse screen was requested")))
+    }
+}
+
+/// The entries of `M` row after row (faer's blocked transpose, then its columns in order).
+fn row_major(M: MatRef<'_, f64>) -> Vec<f64> {
+    let Mt = M.transpose().to_owned();
+    let mut out = Vec::with_capacity(M.nrows() * M.ncols());
+    for i in 0..Mt.ncols() {
+        out.extend(Mt.col(i).iter());
+    }
+    out
 }
 
 /// Coordinates up to this magnitude keep all squares and products well inside f32's range.
@@ -184,106 +300,275 @@ fn for_each_within<T: Screen>(p_norm: &[T], h: &[T], threshold: T, mut f: impl F
     }
 }
 
+/// The reverse direction of a two-way screen (see [`nearest_neighbors_two_way`]): for every
+/// point `i` of the forward screen, the nearest row `j` of `Qr` (one per forward query) in
+/// `‖Pr_i − Qr_j‖`, whose cross products equal the forward ones.
+struct ReverseScreen<'a, T> {
+    /// `‖Qr_j‖²` in the screening precision.
+    qr_norm: Vec<T>,
+    /// Candidate window of each point `i`.
+    windows: Vec<f64>,
+    /// Row-major `Pr` (n × dr) and `Qr` (m × dr), for the exact recomputation.
+    pr_rows: &'a [f64],
+    qr_rows: &'a [f64],
+    dr: usize,
+}
+
+/// What one rayon job of [`screen`] accumulates over the query tiles it processes.
+struct Accumulator {
+    /// Forward winners per query tile (tile index, `(index, squared distance)` per query).
+    forward: Vec<(usize, Vec<(u32, f64)>)>,
+    /// Reverse: the running minimum of the expanded value per point, and the candidates
+    /// `(point, query, expanded value)` that were within its window when visited.
+    best: Vec<f64>,
+    candidates: Vec<(u32, u32, f64)>,
+}
+
+impl Accumulator {
+    fn new(n_reverse: usize) -> Self {
+        Self { forward: Vec::new(), best: vec![f64::INFINITY; n_reverse], candidates: Vec::new() }
+    }
+
+    /// Merges two jobs' results. The minimum is exact in any order, and every candidate
+    /// within the window of the overall minimum was kept by the job that visited it (its own
+    /// running minimum is never below the overall one), so the merged result does not depend
+    /// on how the tiles were split.
+    fn merge(mut self, other: Self) -> Self {
+        self.forward.extend(other.forward);
+        for (b, o) in self.best.iter_mut().zip(other.best) {
+            *b = b.min(o);
+        }
+        self.candidates.extend(other.candidates);
+        self
+    }
+}
+
 /// The tiled screening and exact selection, with the GEMM and the expanded values in precision
-/// `T` and the window `scale · (3 max‖p‖² + 2‖q‖²)`.
+/// `T` and the window `scale · (3 max‖p‖² + 2‖q‖²)`; with `reverse`, also the reverse direction
+/// from the same products.
 ///
 /// Each tile column is first reduced to its minimum expanded value (vectorised); only the
 /// columns whose minimum lies within the window of the query's running minimum are scanned
-/// again for candidates. Both passes compute the same values, so no candidate is missed.
+/// again for candidates. Both passes compute the same values, so no candidate is missed. The
+/// reverse direction does the same along the rows of each tile.
 fn screen<T: Screen>(
     P: MatRef<'_, T>,
     Q: MatRef<'_, T>,
     p_rows: &[f64],
     q_rows: &[f64],
     bound_scale: f64,
-) -> Neighbors {
+    reverse: Option<&ReverseScreen<'_, T>>,
+) -> (Neighbors, Option<Neighbors>) {
     let (n, d) = P.shape();
     let m = Q.nrows();
     let p_norm: Vec<f64> = p_rows.chunks_exact(d).map(|r| r.iter().map(|x| x * x).sum()).collect();
     let p_max = p_norm.iter().fold(0.0_f64, |a, &b| a.max(b));
     let p_norm: Vec<T> = p_norm.into_iter().map(T::round_from).collect();
     let n_tiles = m.div_ceil(TILE_QUERIES);
-    let results: Vec<Vec<(u32, f64)>> = (0..n_tiles)
-        .into_par_iter()
-        .map(|t| {
-            let j0 = t * TILE_QUERIES;
-            let tq = TILE_QUERIES.min(m - j0);
-            let Qt = Q.subrows(j0, tq);
-            // Per query: running minimum of the expanded value, window, candidates.
-            let windows: Vec<f64> = (0..tq)
-                .map(|j| {
-                    let row = &q_rows[(j0 + j) * d..(j0 + j + 1) * d];
-                    let q_norm: f64 = row.iter().map(|x| x * x).sum();
-                    bound_scale * (3.0 * p_max + 2.0 * q_norm)
-                })
-                .collect();
-            let mut best = vec![f64::INFINITY; tq];
-            let mut candidates: Vec<Vec<(f64, u32)>> = vec![Vec::new(); tq];
-            let mut H = Mat::<T>::zeros(TILE_POINTS, tq);
-            let mut i0 = 0;
-            while i0 < n {
-                let tp = TILE_POINTS.min(n - i0);
-                let mut Ht = H.as_mut().subrows_mut(0, tp);
-                matmul(
-                    Ht.rb_mut(),
-                    Accum::Replace,
-                    P.as_ref().subrows(i0, tp),
-                    Qt.transpose(),
-                    T::one_impl(),
-                    Par::Seq,
-                );
-                let pn = &p_norm[i0..i0 + tp];
-                for j in 0..tq {
-                    let col = Ht.rb().col(j).try_as_col_major().map(|c| c.as_slice());
-                    let col = col.expect("a freshly allocated matrix is column-major");
-                    let w = windows[j];
-                    let tile_min: f64 = column_min(pn, col).into();
-                    if tile_min > best[j] + w {
+    let n_reverse = if reverse.is_some() { n } else { 0 };
+    let tile = |acc: &mut Accumulator, t: usize| {
+        let j0 = t * TILE_QUERIES;
+        let tq = TILE_QUERIES.min(m - j0);
+        let Qt = Q.subrows(j0, tq);
+        // Per query: running minimum of the expanded value, window, candidates.
+        let windows: Vec<f64> = (0..tq)
+            .map(|j| {
+                let row = &q_rows[(j0 + j) * d..(j0 + j + 1) * d];
+                let q_norm: f64 = row.iter().map(|x| x * x).sum();
+                bound_scale * (3.0 * p_max + 2.0 * q_norm)
+            })
+            .collect();
+        let mut best = vec![f64::INFINITY; tq];
+        let mut candidates: Vec<Vec<(f64, u32)>> = vec![Vec::new(); tq];
+        let mut H = Mat::<T>::zeros(TILE_POINTS, tq);
+        let mut scratch = ReverseScratch {
+            row_min: vec![T::INFINITY; TILE_POINTS],
+            threshold: vec![0.0; TILE_POINTS],
+            thr: vec![T::INFINITY; TILE_POINTS],
+        };
+        let mut i0 = 0;
+        while i0 < n {
+            let tp = TILE_POINTS.min(n - i0);
+            let mut Ht = H.as_mut().subrows_mut(0, tp);
+            matmul(
+                Ht.rb_mut(),
+                Accum::Replace,
+                P.as_ref().subrows(i0, tp),
+                Qt.transpose(),
+                T::one_impl(),
+                Par::Seq,
+            );
+            let pn = &p_norm[i0..i0 + tp];
+            for j in 0..tq {
+                let col = Ht.rb().col(j).try_as_col_major().map(|c| c.as_slice());
+                let col = col.expect("a freshly allocated matrix is column-major");
+                let w = windows[j];
+                let tile_min: f64 = column_min(pn, col).into();
+                if tile_min > best[j] + w {
+                    continue;
+                }
+                let cand = &mut candidates[j];
+                if tile_min < best[j] {
+                    best[j] = tile_min;
+                    cand.retain(|&(c, _)| c <= tile_min + w);
+                }
+                let threshold = best[j] + w;
+                let thr = T::round_from(threshold);
+                for_each_within(pn, col, thr, |i, v| {
+                    let v: f64 = v.into();
+                    if v <= threshold {
+                        cand.push((v, (i0 + i) as u32));
+                    }
+                });
+            }
+            if let Some(rev) = reverse {
+                reverse_tile(rev, Ht.rb(), i0, j0, &mut scratch, acc);
+            }
+            i0 += tp;
+        }
+        let winners = (0..tq)
+            .map(|j| {
+                let q = &q_rows[(j0 + j) * d..(j0 + j + 1) * d];
+                let threshold = best[j] + windows[j];
+                let mut winner = (u32::MAX, f64::INFINITY);
+                for &(v, i) in &candidates[j] {
+                    if v > threshold {
                         continue;
                     }
-                    let cand = &mut candidates[j];
-                    if tile_min < best[j] {
-                        best[j] = tile_min;
-                        cand.retain(|&(c, _)| c <= tile_min + w);
+                    let p = &p_rows[i as usize * d..(i as usize + 1) * d];
+                    let exact: f64 = q.iter().zip(p).map(|(a, b)| (a - b) * (a - b)).sum();
+                    if exact < winner.1 || (exact == winner.1 && i < winner.0) {
+                        winner = (i, exact);
                     }
-                    let threshold = best[j] + w;
-                    let thr = T::round_from(threshold);
-                    for_each_within(pn, col, thr, |i, v| {
-                        let v: f64 = v.into();
-                        if v <= threshold {
-                            cand.push((v, (i0 + i) as u32));
-                        }
-                    });
                 }
-                i0 += tp;
-            }
-            (0..tq)
-                .map(|j| {
-                    let q = &q_rows[(j0 + j) * d..(j0 + j + 1) * d];
-                    let threshold = best[j] + windows[j];
-                    let mut winner = (u32::MAX, f64::INFINITY);
-                    for &(v, i) in &candidates[j] {
-                        if v > threshold {
-                            continue;
-                        }
-                        let p = &p_rows[i as usize * d..(i as usize + 1) * d];
-                        let exact: f64 = q.iter().zip(p).map(|(a, b)| (a - b) * (a - b)).sum();
-                        if exact < winner.1 || (exact == winner.1 && i < winner.0) {
-                            winner = (i, exact);
-                        }
-                    }
-                    winner
-                })
-                .collect()
-        })
-        .collect();
-    let mut index = Vec::with_capacity(m);
-    let mut sq_dist = Vec::with_capacity(m);
-    for (i, dist) in results.into_iter().flatten() {
-        index.push(i);
-        sq_dist.push(dist);
+                winner
+            })
+            .collect();
+        acc.forward.push((t, winners));
+    };
+    // With the reverse direction each job keeps a running minimum per point: contiguous runs
+    // of query tiles (one per thread) keep the first, full-window tiles few.
+    let min_len = if reverse.is_some() { n_tiles.div_ceil(rayon::current_num_threads()).max(1) } else { 1 };
+    let mut acc = (0..n_tiles)
+        .into_par_iter()
+        .with_min_len(min_len)
+        .fold(
+            || Accumulator::new(n_reverse),
+            |mut acc, t| {
+                tile(&mut acc, t);
+                acc
+            },
+        )
+        .reduce(|| Accumulator::new(n_reverse), Accumulator::merge);
+    acc.forward.sort_unstable_by_key(|&(t, _)| t);
+    let mut forward = Neighbors { index: Vec::with_capacity(m), sq_dist: Vec::with_capacity(m) };
+    for (i, dist) in acc.forward.into_iter().flat_map(|(_, w)| w) {
+        forward.index.push(i);
+        forward.sq_dist.push(dist);
     }
-    Neighbors { index, sq_dist }
+    let backward = reverse.map(|rev| reverse_winners(rev, &acc.best, acc.candidates));
+    (forward, backward)
+}
+
+/// The reverse direction on one product tile `H` (points `i0..`, queries `j0..`), in two
+/// vectorised passes down the columns: the row minima of the expanded values
+/// `‖Qr_j‖² − 2 H_ij` update each point's running minimum, then the entries within the window
+/// of it are kept as candidates (skipped when no row of the tile can have one).
+fn reverse_tile<T: Screen>(
+    rev: &ReverseScreen<'_, T>,
+    H: MatRef<'_, T>,
+    i0: usize,
+    j0: usize,
+    scratch: &mut ReverseScratch<T>,
+    acc: &mut Accumulator,
+) {
+    let (tp, tq) = H.shape();
+    let qn = &rev.qr_norm[j0..j0 + tq];
+    let col = |j: usize| {
+        let c = H.col(j).try_as_col_major().map(|c| c.as_slice());
+        c.expect("a freshly allocated matrix is column-major")
+    };
+    let row_min = &mut scratch.row_min[..tp];
+    row_min.fill(T::INFINITY);
+    for (j, &q) in qn.iter().enumerate() {
+        for (r, &h) in row_min.iter_mut().zip(col(j)) {
+            let v = expanded(q, h);
+            *r = if v < *r { v } else { *r };
+        }
+    }
+    let (threshold, thr) = (&mut scratch.threshold[..tp], &mut scratch.thr[..tp]);
+    let mut any = false;
+    for i in 0..tp {
+        let gi = i0 + i;
+        let (r, w): (f64, f64) = (row_min[i].into(), rev.windows[gi]);
+        if r < acc.best[gi] {
+            acc.best[gi] = r;
+        }
+        // Rows whose minimum here is outside the window get a threshold no value reaches.
+        threshold[i] = if r <= acc.best[gi] + w { acc.best[gi] + w } else { f64::NEG_INFINITY };
+        thr[i] = T::round_from(threshold[i]);
+        any |= threshold[i] > f64::NEG_INFINITY;
+    }
+    if !any {
+        return;
+    }
+    let body = tp - tp % LANES;
+    for (j, &q) in qn.iter().enumerate() {
+        let c = col(j);
+        for (k, (cc, tt)) in c[..body].chunks_exact(LANES).zip(thr[..body].chunks_exact(LANES)).enumerate() {
+            let mut hit = false;
+            for l in 0..LANES {
+                hit |= expanded(q, cc[l]) <= tt[l];
+            }
+            if hit {
+                for i in k * LANES..(k + 1) * LANES {
+                    push_within(acc, threshold[i], expanded(q, c[i]).into(), i0 + i, j0 + j);
+                }
+            }
+        }
+        for i in body..tp {
+            push_within(acc, threshold[i], expanded(q, c[i]).into(), i0 + i, j0 + j);
+        }
+    }
+}
+
+/// Keeps `(point, query, value)` as a reverse candidate when `value ≤ threshold`.
+#[inline(always)]
+fn push_within(acc: &mut Accumulator, threshold: f64, value: f64, point: usize, query: usize) {
+    if value <= threshold {
+        acc.candidates.push((point as u32, query as u32, value));
+    }
+}
+
+/// Per-tile buffers of [`reverse_tile`].
+struct ReverseScratch<T> {
+    row_min: Vec<T>,
+    threshold: Vec<f64>,
+    thr: Vec<T>,
+}
+
+/// The reverse winners: the candidates within the window of each point's minimum, recomputed
+/// exactly, the smallest query index winning exact ties.
+fn reverse_winners<T>(
+    rev: &ReverseScreen<'_, T>,
+    best: &[f64],
+    mut candidates: Vec<(u32, u32, f64)>,
+) -> Neighbors {
+    candidates.retain(|&(i, _, v)| v <= best[i as usize] + rev.windows[i as usize]);
+    candidates.sort_unstable_by_key(|&(i, j, _)| (i, j));
+    let n = best.len();
+    let dr = rev.dr;
+    let mut winners = vec![(u32::MAX, f64::INFINITY); n];
+    for &(i, j, _) in &candidates {
+        let p = &rev.pr_rows[i as usize * dr..(i as usize + 1) * dr];
+        let q = &rev.qr_rows[j as usize * dr..(j as usize + 1) * dr];
+        let exact: f64 = p.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum();
+        let w = &mut winners[i as usize];
+        if exact < w.1 {
+            *w = (j, exact);
+        }
+    }
+    Neighbors { index: winners.iter().map(|w| w.0).collect(), sq_dist: winners.iter().map(|w| w.1).collect() }
 }
 
 #[cfg(test)]
@@ -334,6 +619,11 @@ mod tests {
         let Q = Mat::from_fn(200, d, |j, l| base[(j % 40, l)] + if j >= 100 { 0.5 } else { 0.0 });
         let nn = nearest_neighbors(Q.as_ref(), P.as_ref()).unwrap();
         assert_eq!(nn.index, naive(Q.as_ref(), P.as_ref()));
+        // The reverse direction too (identity C: the pairs are (Q, P) and (P, Q)).
+        let (forward, backward) =
+            nearest_neighbors_two_way(Q.as_ref(), P.as_ref(), P.as_ref(), Q.as_ref(), 0.0).unwrap();
+        assert_eq!(forward, nn);
+        assert_eq!(backward.index, naive(P.as_ref(), Q.as_ref()));
         for j in 0..100 {
             assert_eq!(nn.index[j] as usize, j % 40);
             assert_eq!(nn.sq_dist[j], 0.0);
@@ -393,6 +683,57 @@ mod tests {
         let one = run(1);
         assert_eq!(one, run(3));
         assert_eq!(one.index, naive(Q.as_ref(), P.as_ref()));
+    }
+
+    /// The functional-map construction of [`nearest_neighbors_two_way`] with a random
+    /// (not orthogonal) C: both directions equal the naive loops, for any thread count.
+    #[test]
+    fn two_way_equals_both_naive_loops() {
+        let mut s = 23;
+        for &(n1, n2, k1, k2) in &[(700, 900, 20, 15), (1030, 515, 30, 30), (1, 3, 4, 2)] {
+            let Phi1 = Mat::from_fn(n1, k1, |_, _| lcg(&mut s) - 0.5);
+            let Phi2 = Mat::from_fn(n2, k2, |_, _| lcg(&mut s) - 0.5);
+            let C = Mat::from_fn(k2, k1, |i, j| if i == j { 1.0 } else { 0.3 * (lcg(&mut s) - 0.5) });
+            let emb1 = &Phi1 * C.transpose();
+            let emb2 = &Phi2 * &C;
+            let run = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                pool.install(|| {
+                    nearest_neighbors_two_way(
+                        Phi2.as_ref(),
+                        emb1.as_ref(),
+                        Phi1.as_ref(),
+                        emb2.as_ref(),
+                        1e-13,
+                    )
+                    .unwrap()
+                })
+            };
+            let (forward, backward) = run(1);
+            assert_eq!(forward.index, naive(Phi2.as_ref(), emb1.as_ref()), "T_21, n1 = {n1}");
+            assert_eq!(backward.index, naive(Phi1.as_ref(), emb2.as_ref()), "T_12, n1 = {n1}");
+            assert_eq!(forward, nearest_neighbors(Phi2.as_ref(), emb1.as_ref()).unwrap());
+            assert_eq!(backward, nearest_neighbors(Phi1.as_ref(), emb2.as_ref()).unwrap());
+            assert_eq!((forward, backward), run(3));
+        }
+    }
+
+    #[test]
+    fn two_way_errors_name_the_problem() {
+        let P = Mat::<f64>::zeros(5, 3);
+        let Q = Mat::<f64>::zeros(4, 3);
+        let (Pr, Qr) = (Mat::<f64>::zeros(5, 2), Mat::<f64>::zeros(4, 2));
+        let bad = Mat::<f64>::zeros(3, 2);
+        let two = |q: &Mat<f64>, p: &Mat<f64>, pr: &Mat<f64>, qr: &Mat<f64>, g: f64| {
+            nearest_neighbors_two_way(q.as_ref(), p.as_ref(), pr.as_ref(), qr.as_ref(), g)
+        };
+        assert!(two(&Q, &P, &Pr, &Qr, 0.0).is_ok());
+        assert!(matches!(two(&Q, &P, &bad, &Qr, 0.0), Err(Error::ShapeMismatch { .. })));
+        assert!(matches!(two(&Q, &P, &Pr, &bad, 0.0), Err(Error::ShapeMismatch { .. })));
+        assert!(matches!(two(&Q, &P, &Pr, &Qr, f64::NAN), Err(Error::InvalidParameter { .. })));
+        let mut nan = Pr.clone();
+        nan[(2, 1)] = f64::NAN;
+        assert!(matches!(two(&Q, &P, &nan, &Qr, 0.0), Err(Error::NonFinite { what: "reverse_queries", .. })));
     }
 
     #[test]

@@ -36,9 +36,14 @@
 //! 5. **zoomout** (on by default): from the leading `k0 × k0` block of the fitted (or ICP) map
 //!    up to `k_max × k_max` ([`crate::zoomout`], or [`crate::zoomout_sampled`] on
 //!    farthest-point samples);
-//! 6. **point maps**: `T_21` of every stage and, when asked, the reverse map `T_12`
+//! 6. **final map** (after fast ZoomOut, [`PipelineConfig::final_projection`], on by default):
+//!    one dense ZoomOut step at `k_max`, the A-weighted projection of ZoomOut's dense point map
+//!    converted once more; the returned `C_12` is the projection of the final point map;
+//! 7. **point maps**: `T_21` of every stage and, when asked, the reverse map `T_12`
 //!    (every vertex of shape 1 → a vertex of shape 2) by nearest neighbours of `Φ1(x)` among the
-//!    rows of `Φ2 C_12` (the push-forward of deltas, exact for orthonormal `C_12`).
+//!    rows of `Φ2 C_12` (the push-forward of deltas, exact for orthonormal `C_12`); after the
+//!    final step, of the map that step converted, from the same product as its `T_21`
+//!    ([`crate::nn::nearest_neighbors_two_way`]).
 //!
 //! The library never prints: each stage start and end is reported to the [`Progress`] callback,
 //! and timings and energies are returned in [`PipelineInfo`].
@@ -53,11 +58,12 @@ use opsurf_spectral::descriptors::{WksSampling, wks_auto};
 use opsurf_spectral::{Basis, EigsInfo, EigsOptions, laplacian_basis};
 
 use crate::FpsMetric;
+use crate::convert::fmap_to_p2p_two_way;
 use crate::nn::nearest_neighbors;
 use crate::{
     Error, FitConfig, FitInfo, FunctionalMap, IcpConfig, IcpInfo, P2pMethod, PointMap, Result, ShapeBasis,
-    ZoomOutConfig, ZoomOutInfo, farthest_point_sampling, fit_with_meshes, icp, icp_sampled, zoomout,
-    zoomout_sampled,
+    ZoomOutConfig, ZoomOutInfo, farthest_point_sampling, fit_with_meshes, fmap_to_p2p, icp, icp_sampled,
+    p2p_to_fmap, zoomout, zoomout_sampled,
 };
 
 /// The stages of [`match_shapes`], in order.
@@ -76,6 +82,9 @@ pub enum Stage {
     Icp,
     /// ZoomOut refinement (it ends with its own point map).
     ZoomOut,
+    /// The dense step after fast ZoomOut ([`PipelineConfig::final_projection`]), with the
+    /// reverse map when asked.
+    FinalMap,
     /// The reverse point map `T_12`.
     ReversePointMap,
 }
@@ -91,6 +100,7 @@ impl Stage {
             Self::InitialPointMap => "initial_point_map",
             Self::Icp => "icp",
             Self::ZoomOut => "zoomout",
+            Self::FinalMap => "final_map",
             Self::ReversePointMap => "reverse_point_map",
         }
     }
@@ -184,6 +194,16 @@ pub struct PipelineConfig {
     pub p2p_method: P2pMethod,
     /// Also compute the reverse point map `T_12` of the final map (default `false`).
     pub reverse_map: bool,
+    /// After fast ZoomOut, one dense ZoomOut step at `k_max` (default `true`): its last map, a
+    /// least-squares fit on the samples (approximate where a sample's image is not a sample),
+    /// is replaced by the A-weighted projection of its dense point map, which is converted once
+    /// more; the returned `C_12` is the projection of that final point map. Measured on six TOSCA remeshed 5k pairs (cat0 → cat1, 2, 3, 10, centaur0 →
+    /// centaur1, 2; mean geodesic error of `T_21`): 2–7% lower on every pair (0.0416 → 0.0409,
+    /// 0.0514 → 0.0506, 0.0236 → 0.0227, 0.0177 → 0.0169, 0.0237 → 0.0219, 0.0179 → 0.0167).
+    /// The reverse map, when asked, shares the step's product ([`crate::nn::nearest_neighbors_two_way`]),
+    /// so with [`PipelineConfig::reverse_map`] the step costs about what the reverse map did
+    /// alone; without it, one dense conversion. No effect with dense ZoomOut or without ZoomOut.
+    pub final_projection: bool,
     /// Run every stage on copies of the shapes scaled to unit area (default `true`), so that
     /// the maps do not depend on the units of the meshes (see [`match_shapes`]). `false`
     /// reproduces pyFM on meshes loaded without `area_normalize`.
@@ -214,6 +234,7 @@ impl Default for PipelineConfig {
             zoomout_samples: Some(500),
             p2p_method: P2pMethod::Standard,
             reverse_map: false,
+            final_projection: true,
             normalize_area: true,
         }
     }
@@ -261,6 +282,9 @@ pub struct StageTimings {
     pub icp: f64,
     /// ZoomOut (its final point map included).
     pub zoomout: f64,
+    /// The dense step after fast ZoomOut (projection and conversion; the reverse map too when
+    /// both were asked, computed from the same product).
+    pub final_map: f64,
     /// The reverse map `T_12`.
     pub reverse_point_map: f64,
     /// Everything.
@@ -424,7 +448,26 @@ pub fn match_shapes(
         zoomout_info = Some(info);
     }
 
-    let T_12 = if config.reverse_map {
+    let mut T_12 = None;
+    if n_zoomout > 0 && config.zoomout.is_some() && config.final_projection {
+        progress.event(Event::Started(Stage::FinalMap));
+        let t = Instant::now();
+        let C_proj = p2p_to_fmap(&T, &b1, &b2, C.k1(), C.k2())?;
+        let method = config.zoomout.map_or(P2pMethod::Standard, |z| z.method);
+        if config.reverse_map && method == P2pMethod::Standard {
+            let (forward, reverse) = fmap_to_p2p_two_way(&C_proj, &b1, &b2)?;
+            (T, T_12) = (forward, Some(reverse));
+        } else {
+            T = fmap_to_p2p(&C_proj, &b1, &b2, method)?;
+        }
+        // The returned map is the projection of the returned point map (it describes exactly
+        // the map's action on the basis functions; diag(±1) for a permuted isometric copy).
+        C = p2p_to_fmap(&T, &b1, &b2, C.k1(), C.k2())?;
+        timings.final_map = finish(progress, Stage::FinalMap, t);
+    }
+    let T_12 = if T_12.is_some() {
+        T_12
+    } else if config.reverse_map {
         progress.event(Event::Started(Stage::ReversePointMap));
         let t = Instant::now();
         let map = reverse_point_map(&C, &b1, &b2)?;

@@ -25,8 +25,16 @@
 //! result is therefore the true nearest neighbour up to the rounding of that direct sum, the
 //! same answer a naive double loop gives, and it does not depend on the number of threads.
 //!
+//! **Both directions from one product** ([`nearest_neighbors_two_way`]): when a second pair of
+//! embeddings has the same cross products (the standard and the reverse conversion of one
+//! functional map), the product tiles are also reduced along their rows, with their own
+//! window, so that the reverse nearest neighbours cost two vectorised passes per tile instead
+//! of a second GEMM.
+//!
 //! Parallelism: query tiles are processed in parallel (rayon), each tile's GEMM sequentially;
-//! the tiling is fixed, so results are deterministic.
+//! the tiling is fixed, so results are deterministic (the reverse direction keeps a running
+//! minimum per point in each rayon job and merges the jobs by exact minima, which does not
+//! depend on the split).
 
 use faer::linalg::matmul::matmul;
 use faer::reborrow::{Reborrow, ReborrowMut};
@@ -447,8 +455,9 @@ fn screen<T: Screen>(
         acc.forward.push((t, winners));
     };
     // With the reverse direction each job keeps a running minimum per point: contiguous runs
-    // of query tiles (one per thread) keep the first, full-window tiles few.
-    let min_len = if reverse.is_some() { n_tiles.div_ceil(rayon::current_num_threads()).max(1) } else { 1 };
+    // of query tiles (about one per thread; rayon splits a run only when both halves keep at
+    // least `min_len` tiles, hence the floor) keep the first, full-window tiles few.
+    let min_len = if reverse.is_some() { (n_tiles / rayon::current_num_threads()).max(1) } else { 1 };
     let mut acc = (0..n_tiles)
         .into_par_iter()
         .with_min_len(min_len)

@@ -426,7 +426,8 @@ fn pipeline_outcome(args: &MatchArgs, config: &PipelineConfig, result: MatchResu
     // the conversion of the projection of ZoomOut's point map, the reverse map comes from the
     // same product, and the written fmap is the projection of map.txt (diag(±1) exactly for a
     // permuted isometric copy).
-    let fmap_from_final_map = result.info.timings.final_map > 0.0;
+    let fmap_from_final_map =
+        config.final_projection && config.zoomout_samples.is_some() && result.info.zoomout.is_some();
     let info = &result.info;
     let t = &info.timings;
     let settings = json!({

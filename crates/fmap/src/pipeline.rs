@@ -197,12 +197,16 @@ pub struct PipelineConfig {
     /// After fast ZoomOut, one dense ZoomOut step at `k_max` (default `true`): its last map, a
     /// least-squares fit on the samples (approximate where a sample's image is not a sample),
     /// is replaced by the A-weighted projection of its dense point map, which is converted once
-    /// more; the returned `C_12` is the projection of that final point map. Measured on six TOSCA remeshed 5k pairs (cat0 → cat1, 2, 3, 10, centaur0 →
-    /// centaur1, 2; mean geodesic error of `T_21`): 2–7% lower on every pair (0.0416 → 0.0409,
-    /// 0.0514 → 0.0506, 0.0236 → 0.0227, 0.0177 → 0.0169, 0.0237 → 0.0219, 0.0179 → 0.0167).
-    /// The reverse map, when asked, shares the step's product ([`crate::nn::nearest_neighbors_two_way`]),
-    /// so with [`PipelineConfig::reverse_map`] the step costs about what the reverse map did
-    /// alone; without it, one dense conversion. No effect with dense ZoomOut or without ZoomOut.
+    /// more; the returned `C_12` is the projection of that final point map. Measured on six
+    /// TOSCA remeshed 5k pairs (mean geodesic error of `opsurf match`'s map, cat0 → cat1, 2, 3,
+    /// 10, centaur0 → centaur1, 2): 0.0416 → 0.0410, 0.0514 → 0.0505, 0.0236 → 0.0228,
+    /// 0.0177 → 0.0167, 0.0237 → 0.0217, 0.0179 → 0.0167 (1–8% lower); hires michael 0.0151 →
+    /// 0.0135. The reverse map, when asked, shares the step's product
+    /// ([`crate::nn::nearest_neighbors_two_way`]); that joint conversion measured 1.25–1.4× one
+    /// single conversion (5k: 0.11 s against 0.085 s on one thread; 52k, two threads: 5.9 s
+    /// against 4.2 s), so with [`PipelineConfig::reverse_map`] the step costs that much more
+    /// than the reverse map alone, and without it one dense conversion. No effect with dense
+    /// ZoomOut or without ZoomOut.
     pub final_projection: bool,
     /// Run every stage on copies of the shapes scaled to unit area (default `true`), so that
     /// the maps do not depend on the units of the meshes (see [`match_shapes`]). `false`

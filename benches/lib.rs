@@ -13,6 +13,14 @@
 //! `OPSURF_BENCH_SIZES` (comma-separated, e.g. `5k,50k`) restricts the set.
 
 use faer::sparse::SparseColMat;
+
+/// The benchmarks (and the timing examples) run with the allocator of the `opsurf` binary,
+/// mimalloc, so that their timings are those of the command users run. (With glibc's
+/// allocator the large per-call buffers of the conversions are returned to the system and
+/// faulted in again on every call: 12–17 % of a 5k point-map conversion here.)
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use opsurf_mesh_io::{TriMesh, generate};
 use opsurf_test_support::shared_dir;
 

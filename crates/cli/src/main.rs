@@ -49,6 +49,14 @@ mod transfer;
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+/// mimalloc instead of the system allocator. The pipeline allocates and frees buffers of
+/// megabytes many times (embeddings, product tiles, Krylov bases); glibc returns them to the
+/// system and the next call faults them in again. Measured on `opsurf match` of the 5k TOSCA
+/// cat0 → cat1 on two threads: pipeline 0.53 s → 0.46 s (medians of 5 runs, three rounds
+/// interleaved with the system allocator).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Functional representations of surfaces: meshes, operators, bases, descriptors, geodesics.
 #[derive(Parser, Debug)]
 #[command(name = "opsurf", version, about, long_about = None)]

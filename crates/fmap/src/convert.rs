@@ -172,19 +172,25 @@ pub(crate) fn fmap_to_p2p_neighbors(
     let (k2, k1) = C_12.shape();
     let Phi1 = basis1.leading(k1, 1)?;
     let Phi2 = basis2.leading(k2, 2)?;
-    let par = get_global_parallelism();
     match method {
-        P2pMethod::Standard => {
-            let mut emb1 = Mat::<f64>::zeros(Phi1.nrows(), k2);
-            matmul(emb1.as_mut(), Accum::Replace, Phi1, C_12.transpose(), 1.0, par);
-            nearest_neighbors(Phi2, emb1.as_ref())
-        }
-        P2pMethod::Adjoint => {
-            let mut emb2 = Mat::<f64>::zeros(Phi2.nrows(), k1);
-            matmul(emb2.as_mut(), Accum::Replace, Phi2, C_12, 1.0, par);
-            nearest_neighbors(emb2.as_ref(), Phi1)
-        }
+        P2pMethod::Standard => nearest_neighbors(Phi2, mapped_embedding_1(Phi1, C_12).as_ref()),
+        P2pMethod::Adjoint => nearest_neighbors(mapped_embedding_2(Phi2, C_12).as_ref(), Phi1),
     }
+}
+
+/// `Φ1 C_12ᵀ` (n1 × k2): the spectral embedding of shape 1 pushed into shape 2's coefficients.
+pub(crate) fn mapped_embedding_1(Phi1: MatRef<'_, f64>, C_12: MatRef<'_, f64>) -> Mat<f64> {
+    let mut emb1 = Mat::<f64>::zeros(Phi1.nrows(), C_12.nrows());
+    matmul(emb1.as_mut(), Accum::Replace, Phi1, C_12.transpose(), 1.0, get_global_parallelism());
+    emb1
+}
+
+/// `Φ2 C_12` (n2 × k1): the spectral embedding of shape 2 pulled back into shape 1's
+/// coefficients (the adjoint conversion and the reverse map).
+pub(crate) fn mapped_embedding_2(Phi2: MatRef<'_, f64>, C_12: MatRef<'_, f64>) -> Mat<f64> {
+    let mut emb2 = Mat::<f64>::zeros(Phi2.nrows(), C_12.ncols());
+    matmul(emb2.as_mut(), Accum::Replace, Phi2, C_12, 1.0, get_global_parallelism());
+    emb2
 }
 
 /// Both point maps of `C_12` (k2 × k1) from one product: the standard conversion `T_21`
@@ -205,11 +211,7 @@ pub(crate) fn fmap_to_p2p_two_way(
     let C = C_12.C_12();
     let Phi1 = basis1.leading(k1, 1)?;
     let Phi2 = basis2.leading(k2, 2)?;
-    let par = get_global_parallelism();
-    let mut emb1 = Mat::<f64>::zeros(Phi1.nrows(), k2);
-    matmul(emb1.as_mut(), Accum::Replace, Phi1, C.transpose(), 1.0, par);
-    let mut emb2 = Mat::<f64>::zeros(Phi2.nrows(), k1);
-    matmul(emb2.as_mut(), Accum::Replace, Phi2, C, 1.0, par);
+    let (emb1, emb2) = (mapped_embedding_1(Phi1, C), mapped_embedding_2(Phi2, C));
     // Each embedding's rounding moves a cross product by at most (k + 2) ε ‖Φ1(x)‖ ‖C‖_F ‖Φ2(y)‖.
     let gamma = 2.0 * (k1 + k2 + 4) as f64 * f64::EPSILON * C.norm_l2();
     let (forward, reverse) =

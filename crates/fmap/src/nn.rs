@@ -69,9 +69,23 @@ pub struct Neighbors {
 /// dimensions differ, [`Error::NonFinite`] for a NaN/infinite coordinate,
 /// [`Error::TooManyVertices`] when `n > 2³²`.
 pub fn nearest_neighbors(queries: MatRef<'_, f64>, points: MatRef<'_, f64>) -> Result<Neighbors> {
+    check_pair("nearest_neighbors", ("queries", queries), ("points", points))?;
+    if queries.nrows() == 0 {
+        return Ok(Neighbors { index: Vec::new(), sq_dist: Vec::new() });
+    }
+    Ok(dispatch(points, queries, None).0)
+}
+
+/// The checks shared by both entry points on one (queries, points) pair: equal dimensions, at
+/// least one point and one dimension, point indices that fit in `u32`, finite coordinates.
+fn check_pair(
+    operation: &'static str,
+    (q_name, queries): (&'static str, MatRef<'_, f64>),
+    (p_name, points): (&'static str, MatRef<'_, f64>),
+) -> Result<()> {
     let (n, d) = points.shape();
     if queries.ncols() != d {
-        return Err(mismatch("nearest_neighbors", "queries", queries.shape(), "points", points.shape()));
+        return Err(mismatch(operation, q_name, queries.shape(), p_name, points.shape()));
     }
     if n == 0 {
         return Err(Error::Empty { what: "point set" });
@@ -82,25 +96,86 @@ pub fn nearest_neighbors(queries: MatRef<'_, f64>, points: MatRef<'_, f64>) -> R
     if u32::try_from(n - 1).is_err() {
         return Err(Error::TooManyVertices { n_vertices: n });
     }
-    check_finite("points", points)?;
-    check_finite("queries", queries)?;
-    let m = queries.nrows();
-    if m == 0 {
-        return Ok(Neighbors { index: Vec::new(), sq_dist: Vec::new() });
-    }
+    check_finite(p_name, points)?;
+    check_finite(q_name, queries)
+}
+
+/// The reverse direction of a two-way request (f64, row-major): `Pr` (n × dr, one row per
+/// point), `Qr` (m × dr, one row per query) and the caller's cross-product tolerance γ.
+struct Reverse {
+    pr_rows: Vec<f64>,
+    qr_rows: Vec<f64>,
+    dr: usize,
+    gamma: f64,
+}
+
+/// `‖Qr_j‖²` per query and the candidate window per point of the reverse direction (f64).
+struct ReverseWindows {
+    qr_norm: Vec<f64>,
+    windows: Vec<f64>,
+}
+
+/// Row-major copies, the choice of the screening precision and its rounding windows, then
+/// [`screen`]: shared by [`nearest_neighbors`] and [`nearest_neighbors_two_way`] (inputs
+/// checked, at least one query).
+fn dispatch(
+    points: MatRef<'_, f64>,
+    queries: MatRef<'_, f64>,
+    reverse: Option<&Reverse>,
+) -> (Neighbors, Option<Neighbors>) {
+    let d = points.ncols();
     // Row-major f64 copies for the norms and the exact recomputation.
     let (p_rows, q_rows) = (row_major(points), row_major(queries));
     // The screening GEMM runs in f32 (twice the f64 throughput) unless squares could overflow
-    // f32; its rounding (inputs and products) is covered by the candidate window.
-    let max_abs = p_rows.iter().chain(&q_rows).fold(0.0_f64, |a, &b| a.max(b.abs()));
-    if max_abs <= F32_SAFE {
-        let P = Mat::from_fn(n, d, |i, l| points[(i, l)] as f32);
-        let Q = Mat::from_fn(m, d, |j, l| queries[(j, l)] as f32);
-        let scale = 2.0 * (d as f64 + 8.0) * f64::from(f32::EPSILON);
-        Ok(screen(P.as_ref(), Q.as_ref(), &p_rows, &q_rows, scale, None).0)
+    // f32; its rounding (inputs and products) is covered by the candidate windows.
+    let extra: &[f64] = reverse.map_or(&[], |r| &r.qr_rows);
+    let max_abs = p_rows.iter().chain(&q_rows).chain(extra).fold(0.0_f64, |a, &b| a.max(b.abs()));
+    let f32_screen = max_abs <= F32_SAFE;
+    let eps = if f32_screen { f64::from(f32::EPSILON) } else { f64::EPSILON };
+    let scale = 2.0 * (d as f64 + if f32_screen { 8.0 } else { 4.0 }) * eps;
+    let sq = |r: &[f64]| r.iter().map(|x| x * x).sum::<f64>();
+    // The reverse expanded value ‖Qr_j‖² − 2 H_ij carries the rounding of ‖Qr_j‖² (dr ε), of the
+    // product (d ε ‖P_i‖ ‖Q_j‖, inputs included), of the subtraction, and the caller's γ; twice
+    // that bound (the minimum's error and the candidate's) with room to spare.
+    let reverse_windows = reverse.map(|rev| {
+        let dr = rev.dr;
+        let qr_norm: Vec<f64> = rev.qr_rows.chunks_exact(dr).map(sq).collect();
+        let qr_max = qr_norm.iter().fold(0.0_f64, |a, &b| a.max(b));
+        let q_max = q_rows.chunks_exact(d).map(sq).fold(0.0_f64, f64::max);
+        let scale_r = 2.0 * ((d + dr) as f64 + 8.0) * eps;
+        let windows: Vec<f64> = p_rows
+            .chunks_exact(d)
+            .zip(rev.pr_rows.chunks_exact(dr))
+            .map(|(p, pr)| {
+                scale_r * (3.0 * qr_max + 2.0 * sq(p) + 2.0 * q_max)
+                    + 4.0 * rev.gamma * (sq(pr) * q_max).sqrt()
+            })
+            .collect();
+        ReverseWindows { qr_norm, windows }
+    });
+    fn with_precision<T: Screen>(
+        P: MatRef<'_, T>,
+        Q: MatRef<'_, T>,
+        rows: (&[f64], &[f64]),
+        scale: f64,
+        reverse: Option<(&Reverse, ReverseWindows)>,
+    ) -> (Neighbors, Option<Neighbors>) {
+        let rev = reverse.map(|(r, w)| ReverseScreen {
+            qr_norm: w.qr_norm.into_iter().map(T::round_from).collect(),
+            windows: w.windows,
+            pr_rows: &r.pr_rows,
+            qr_rows: &r.qr_rows,
+            dr: r.dr,
+        });
+        screen(P, Q, rows.0, rows.1, scale, rev.as_ref())
+    }
+    let reverse = reverse.zip(reverse_windows);
+    if f32_screen {
+        let P = Mat::from_fn(points.nrows(), d, |i, l| points[(i, l)] as f32);
+        let Q = Mat::from_fn(queries.nrows(), d, |j, l| queries[(j, l)] as f32);
+        with_precision(P.as_ref(), Q.as_ref(), (&p_rows, &q_rows), scale, reverse)
     } else {
-        let scale = 2.0 * (d as f64 + 4.0) * f64::EPSILON;
-        Ok(screen(points, queries, &p_rows, &q_rows, scale, None).0)
+        with_precision(points, queries, (&p_rows, &q_rows), scale, reverse)
     }
 }
 
@@ -121,7 +196,8 @@ pub fn nearest_neighbors(queries: MatRef<'_, f64>, points: MatRef<'_, f64>) -> R
 /// covers `γ`.
 ///
 /// # Errors
-/// As [`nearest_neighbors`], for either direction; [`Error::ShapeMismatch`] when the reverse
+/// As [`nearest_neighbors`], for either direction, and [`Error::Empty`] for no query (the
+/// reverse direction has no point then); [`Error::ShapeMismatch`] when the reverse
 /// matrices do not have one row per point / query; [`Error::InvalidParameter`] for a negative
 /// or NaN `cross_tolerance`.
 pub fn nearest_neighbors_two_way(
@@ -131,26 +207,21 @@ pub fn nearest_neighbors_two_way(
     reverse_points: MatRef<'_, f64>,
     cross_tolerance: f64,
 ) -> Result<(Neighbors, Neighbors)> {
-    let (n, d) = points.shape();
-    let (m, dr) = (queries.nrows(), reverse_points.ncols());
-    if queries.ncols() != d {
+    const OPERATION: &str = "nearest_neighbors_two_way";
+    check_pair(OPERATION, ("queries", queries), ("points", points))?;
+    if reverse_queries.nrows() != points.nrows() || reverse_points.nrows() != queries.nrows() {
         return Err(mismatch(
-            "nearest_neighbors_two_way",
-            "queries",
-            queries.shape(),
-            "points",
-            points.shape(),
-        ));
-    }
-    if reverse_queries.nrows() != n || reverse_queries.ncols() != dr || reverse_points.nrows() != m {
-        return Err(mismatch(
-            "nearest_neighbors_two_way",
+            OPERATION,
             "reverse_queries",
             reverse_queries.shape(),
             "reverse_points",
             reverse_points.shape(),
         ));
     }
+    if queries.nrows() == 0 {
+        return Err(Error::Empty { what: "query set" });
+    }
+    check_pair(OPERATION, ("reverse_queries", reverse_queries), ("reverse_points", reverse_points))?;
     if cross_tolerance.is_nan() || cross_tolerance < 0.0 {
         return Err(Error::InvalidParameter {
             name: "cross_tolerance",
@@ -158,67 +229,29 @@ pub fn nearest_neighbors_two_way(
             expected: "a value ≥ 0",
         });
     }
-    if n == 0 || m == 0 {
-        return Err(Error::Empty { what: "point set" });
-    }
-    if d == 0 || dr == 0 {
-        return Err(Error::Empty { what: "embedding dimension" });
-    }
-    if u32::try_from(n.max(m) - 1).is_err() {
-        return Err(Error::TooManyVertices { n_vertices: n.max(m) });
-    }
-    check_finite("points", points)?;
-    check_finite("queries", queries)?;
-    check_finite("reverse_queries", reverse_queries)?;
-    check_finite("reverse_points", reverse_points)?;
-    let (p_rows, q_rows, pr_rows, qr_rows) =
-        (row_major(points), row_major(queries), row_major(reverse_queries), row_major(reverse_points));
-    let sq = |r: &[f64]| r.iter().map(|x| x * x).sum::<f64>();
-    let qr_norm: Vec<f64> = qr_rows.chunks_exact(dr).map(sq).collect();
-    let qr_max = qr_norm.iter().fold(0.0_f64, |a, &b| a.max(b));
-    let q_max = q_rows.chunks_exact(d).map(sq).fold(0.0_f64, f64::max);
-    let max_abs = p_rows.iter().chain(&q_rows).chain(&qr_rows).fold(0.0_f64, |a, &b| a.max(b.abs()));
-    let f32_screen = max_abs <= F32_SAFE;
-    let eps = if f32_screen { f64::from(f32::EPSILON) } else { f64::EPSILON };
-    // The reverse expanded value ‖Qr_j‖² − 2 H_ij carries the rounding of ‖Qr_j‖² (dr ε), of the
-    // product (d ε ‖P_i‖ ‖Q_j‖, inputs included), of the subtraction, and the caller's γ; twice
-    // that bound (the minimum's error and the candidate's) with room to spare.
-    let scale_r = 2.0 * ((d + dr) as f64 + 8.0) * eps;
-    let windows: Vec<f64> = p_rows
-        .chunks_exact(d)
-        .zip(pr_rows.chunks_exact(dr))
-        .map(|(p, pr)| {
-            scale_r * (3.0 * qr_max + 2.0 * sq(p) + 2.0 * q_max)
-                + 4.0 * cross_tolerance * (sq(pr) * q_max).sqrt()
-        })
-        .collect();
-    if f32_screen {
-        let P = Mat::from_fn(n, d, |i, l| points[(i, l)] as f32);
-        let Q = Mat::from_fn(m, d, |j, l| queries[(j, l)] as f32);
-        let rev = ReverseScreen {
-            qr_norm: qr_norm.iter().map(|&x| x as f32).collect(),
-            windows,
-            pr_rows: &pr_rows,
-            qr_rows: &qr_rows,
-            dr,
-        };
-        let scale = 2.0 * (d as f64 + 8.0) * eps;
-        let (f, b) = screen(P.as_ref(), Q.as_ref(), &p_rows, &q_rows, scale, Some(&rev));
-        Ok((f, b.expect("the reverse screen was requested")))
-    } else {
-        let rev = ReverseScreen { qr_norm, windows, pr_rows: &pr_rows, qr_rows: &qr_rows, dr };
-        let scale = 2.0 * (d as f64 + 4.0) * eps;
-        let (f, b) = screen(points, queries, &p_rows, &q_rows, scale, Some(&rev));
-        Ok((f, b.expect("the reverse screen was requested")))
-    }
+    let reverse = Reverse {
+        pr_rows: row_major(reverse_queries),
+        qr_rows: row_major(reverse_points),
+        dr: reverse_points.ncols(),
+        gamma: cross_tolerance,
+    };
+    let (forward, backward) = dispatch(points, queries, Some(&reverse));
+    Ok((forward, backward.expect("the reverse screen was requested")))
 }
 
-/// The entries of `M` row after row (faer's blocked transpose, then its columns in order).
+/// The entries of `M` row after row, in one pass over blocks of rows (each block's rows stay
+/// in cache while its columns are read), into a single allocation.
 fn row_major(M: MatRef<'_, f64>) -> Vec<f64> {
-    let Mt = M.transpose().to_owned();
-    let mut out = Vec::with_capacity(M.nrows() * M.ncols());
-    for i in 0..Mt.ncols() {
-        out.extend(Mt.col(i).iter());
+    const ROWS: usize = 64;
+    let (n, d) = M.shape();
+    let mut out = vec![0.0; n * d];
+    for (b, block) in out.chunks_mut(ROWS * d).enumerate() {
+        let i0 = b * ROWS;
+        for l in 0..d {
+            for (r, x) in M.col(l).subrows(i0, block.len() / d).iter().enumerate() {
+                block[r * d + l] = *x;
+            }
+        }
     }
     out
 }
@@ -374,30 +407,27 @@ fn screen<T: Screen>(
     let p_norm: Vec<T> = p_norm.into_iter().map(T::round_from).collect();
     let n_tiles = m.div_ceil(TILE_QUERIES);
     let n_reverse = if reverse.is_some() { n } else { 0 };
-    let tile = |acc: &mut Accumulator, t: usize| {
+    let tile = |acc: &mut Accumulator, work: &mut TileWork<T>, t: usize| {
         let j0 = t * TILE_QUERIES;
         let tq = TILE_QUERIES.min(m - j0);
         let Qt = Q.subrows(j0, tq);
         // Per query: running minimum of the expanded value, window, candidates.
-        let windows: Vec<f64> = (0..tq)
-            .map(|j| {
-                let row = &q_rows[(j0 + j) * d..(j0 + j + 1) * d];
-                let q_norm: f64 = row.iter().map(|x| x * x).sum();
-                bound_scale * (3.0 * p_max + 2.0 * q_norm)
-            })
-            .collect();
-        let mut best = vec![f64::INFINITY; tq];
-        let mut candidates: Vec<Vec<(f64, u32)>> = vec![Vec::new(); tq];
-        let mut H = Mat::<T>::zeros(TILE_POINTS, tq);
-        let mut scratch = ReverseScratch {
-            row_min: vec![T::INFINITY; TILE_POINTS],
-            threshold: vec![0.0; TILE_POINTS],
-            thr: vec![T::INFINITY; TILE_POINTS],
-        };
+        let TileWork { H, windows, best, candidates, scratch } = work;
+        windows.clear();
+        windows.extend((0..tq).map(|j| {
+            let row = &q_rows[(j0 + j) * d..(j0 + j + 1) * d];
+            let q_norm: f64 = row.iter().map(|x| x * x).sum();
+            bound_scale * (3.0 * p_max + 2.0 * q_norm)
+        }));
+        best.clear();
+        best.resize(tq, f64::INFINITY);
+        for cand in candidates.iter_mut() {
+            cand.clear();
+        }
         let mut i0 = 0;
         while i0 < n {
             let tp = TILE_POINTS.min(n - i0);
-            let mut Ht = H.as_mut().subrows_mut(0, tp);
+            let mut Ht = H.as_mut().submatrix_mut(0, 0, tp, tq);
             matmul(
                 Ht.rb_mut(),
                 Accum::Replace,
@@ -409,7 +439,7 @@ fn screen<T: Screen>(
             let pn = &p_norm[i0..i0 + tp];
             for j in 0..tq {
                 let col = Ht.rb().col(j).try_as_col_major().map(|c| c.as_slice());
-                let col = col.expect("a freshly allocated matrix is column-major");
+                let col = col.expect("the columns of a column-major matrix are contiguous");
                 let w = windows[j];
                 let tile_min: f64 = column_min(pn, col).into();
                 if tile_min > best[j] + w {
@@ -430,7 +460,7 @@ fn screen<T: Screen>(
                 });
             }
             if let Some(rev) = reverse {
-                reverse_tile(rev, Ht.rb(), i0, j0, &mut scratch, acc);
+                reverse_tile(rev, Ht.rb(), i0, j0, scratch, acc);
             }
             i0 += tp;
         }
@@ -462,12 +492,13 @@ fn screen<T: Screen>(
         .into_par_iter()
         .with_min_len(min_len)
         .fold(
-            || Accumulator::new(n_reverse),
-            |mut acc, t| {
-                tile(&mut acc, t);
-                acc
+            || (Accumulator::new(n_reverse), TileWork::new()),
+            |(mut acc, mut work), t| {
+                tile(&mut acc, &mut work, t);
+                (acc, work)
             },
         )
+        .map(|(acc, _)| acc)
         .reduce(|| Accumulator::new(n_reverse), Accumulator::merge);
     acc.forward.sort_unstable_by_key(|&(t, _)| t);
     let mut forward = Neighbors { index: Vec::with_capacity(m), sq_dist: Vec::with_capacity(m) };
@@ -495,7 +526,7 @@ fn reverse_tile<T: Screen>(
     let qn = &rev.qr_norm[j0..j0 + tq];
     let col = |j: usize| {
         let c = H.col(j).try_as_col_major().map(|c| c.as_slice());
-        c.expect("a freshly allocated matrix is column-major")
+        c.expect("the columns of a column-major matrix are contiguous")
     };
     let row_min = &mut scratch.row_min[..tp];
     row_min.fill(T::INFINITY);
@@ -546,6 +577,33 @@ fn reverse_tile<T: Screen>(
 fn push_within(acc: &mut Accumulator, threshold: f64, value: f64, point: usize, query: usize) {
     if value <= threshold {
         acc.candidates.push((point as u32, query as u32, value));
+    }
+}
+
+/// The buffers of one rayon job of [`screen`], reused from tile to tile: the product tile
+/// `H`, and per query of the tile its window, running minimum and candidates
+/// `(expanded value, point)`.
+struct TileWork<T: Screen> {
+    H: Mat<T>,
+    windows: Vec<f64>,
+    best: Vec<f64>,
+    candidates: Vec<Vec<(f64, u32)>>,
+    scratch: ReverseScratch<T>,
+}
+
+impl<T: Screen> TileWork<T> {
+    fn new() -> Self {
+        Self {
+            H: Mat::zeros(TILE_POINTS, TILE_QUERIES),
+            windows: Vec::with_capacity(TILE_QUERIES),
+            best: Vec::with_capacity(TILE_QUERIES),
+            candidates: vec![Vec::new(); TILE_QUERIES],
+            scratch: ReverseScratch {
+                row_min: vec![T::INFINITY; TILE_POINTS],
+                threshold: vec![0.0; TILE_POINTS],
+                thr: vec![T::INFINITY; TILE_POINTS],
+            },
+        }
     }
 }
 

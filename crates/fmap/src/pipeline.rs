@@ -50,8 +50,7 @@
 
 use std::time::Instant;
 
-use faer::linalg::matmul::matmul;
-use faer::{Accum, Mat, get_global_parallelism};
+use faer::Mat;
 use opsurf_fem_operators::{MassKind, mass};
 use opsurf_mesh_io::TriMesh;
 use opsurf_spectral::descriptors::{WksSampling, wks_auto};
@@ -566,9 +565,7 @@ pub fn reverse_point_map(
     let (k2, k1) = (C_12.k2(), C_12.k1());
     let Phi1 = basis1.leading(k1, 1)?;
     let Phi2 = basis2.leading(k2, 2)?;
-    let mut emb2 = Mat::<f64>::zeros(Phi2.nrows(), k1);
-    matmul(emb2.as_mut(), Accum::Replace, Phi2, C_12.C_12(), 1.0, get_global_parallelism());
-    let nn = nearest_neighbors(Phi1, emb2.as_ref())?;
+    let nn = nearest_neighbors(Phi1, crate::convert::mapped_embedding_2(Phi2, C_12.C_12()).as_ref())?;
     PointMap::new(nn.index, basis2.n_vertices())
 }
 

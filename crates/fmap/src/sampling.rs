@@ -67,28 +67,50 @@ pub fn farthest_point_sampling(
     for _ in 0..s {
         samples.push(next as u32);
         taken[next] = true;
-        match &adjacency {
-            None => {
-                let q = p[next];
-                let [xs, ys, zs] = &coords;
-                for (((d, x), y), z) in dist.iter_mut().zip(xs).zip(ys).zip(zs) {
-                    let e = (x - q[0]) * (x - q[0]) + (y - q[1]) * (y - q[1]) + (z - q[2]) * (z - q[2]);
-                    *d = if e < *d { e } else { *d };
-                }
+        let max = match &adjacency {
+            None => lower_to_squared_distance(&mut dist, &coords, p[next]),
+            Some((start_idx, nbrs)) => {
+                relax_from(next, &mut dist, start_idx, nbrs);
+                maximum(&dist)
             }
-            Some((start_idx, nbrs)) => relax_from(next, &mut dist, start_idx, nbrs),
-        }
-        next = farthest_untaken(&dist, &taken);
+        };
+        next = farthest_untaken(&dist, &taken, max);
     }
     Ok(samples)
 }
 
-/// The vertex of largest `dist` that is not taken, the smallest index on ties. Every taken
-/// vertex is at distance 0 from itself, so when the maximum is positive its first occurrence is
-/// not taken; a zero maximum (only duplicates of samples left) falls back to the first vertex
-/// not taken.
-fn farthest_untaken(dist: &[f64], taken: &[bool]) -> usize {
-    const LANES: usize = 8;
+/// Lanes of the vectorised passes over the vertices.
+const LANES: usize = 8;
+
+/// Lowers each `dist[v]` to the squared distance from vertex `v` (coordinates `xs, ys, zs`) to
+/// `q` where that is smaller, and returns the largest updated value: the update and the
+/// maximum in one vectorisable pass.
+fn lower_to_squared_distance(dist: &mut [f64], coords: &[Vec<f64>; 3], q: [f64; 3]) -> f64 {
+    let [xs, ys, zs] = coords;
+    let lower = |d: &mut f64, x: f64, y: f64, z: f64| {
+        let e = (x - q[0]) * (x - q[0]) + (y - q[1]) * (y - q[1]) + (z - q[2]) * (z - q[2]);
+        *d = if e < *d { e } else { *d };
+        *d
+    };
+    let body = dist.len() - dist.len() % LANES;
+    let (head, tail) = dist.split_at_mut(body);
+    let mut acc = [f64::NEG_INFINITY; LANES];
+    let chunks = xs.chunks_exact(LANES).zip(ys.chunks_exact(LANES)).zip(zs.chunks_exact(LANES));
+    for (d, ((x, y), z)) in head.chunks_exact_mut(LANES).zip(chunks) {
+        for l in 0..LANES {
+            let v = lower(&mut d[l], x[l], y[l], z[l]);
+            acc[l] = if v > acc[l] { v } else { acc[l] };
+        }
+    }
+    let mut max = acc.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    for (i, d) in tail.iter_mut().enumerate() {
+        max = max.max(lower(d, xs[body + i], ys[body + i], zs[body + i]));
+    }
+    max
+}
+
+/// The largest entry of `dist` (vectorised).
+fn maximum(dist: &[f64]) -> f64 {
     let mut acc = [f64::NEG_INFINITY; LANES];
     let chunks = dist.chunks_exact(LANES);
     let tail = chunks.remainder();
@@ -97,14 +119,20 @@ fn farthest_untaken(dist: &[f64], taken: &[bool]) -> usize {
             acc[l] = if c[l] > acc[l] { c[l] } else { acc[l] };
         }
     }
-    let max = tail.iter().chain(&acc).copied().fold(f64::NEG_INFINITY, f64::max);
+    tail.iter().chain(&acc).copied().fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// The vertex of largest `dist` (whose value is `max`) that is not taken, the smallest index
+/// on ties. Every taken vertex is at distance 0 from itself, so when the maximum is positive
+/// its first occurrence is not taken; a zero maximum (only duplicates of samples left) falls
+/// back to the first vertex not taken.
+fn farthest_untaken(dist: &[f64], taken: &[bool], max: f64) -> usize {
     match dist.iter().position(|&d| d == max) {
         Some(v) if !taken[v] => v,
         _ => taken.iter().position(|&t| !t).unwrap_or(0),
     }
 }
 
-/// CSR adjacency with edge lengths.
 fn adjacency(mesh: &TriMesh) -> (Vec<usize>, Vec<(u32, f64)>) {
     let n = mesh.n_vertices();
     let p = mesh.positions();
@@ -166,6 +194,49 @@ fn relax_from(source: usize, dist: &mut [f64], start: &[usize], nbrs: &[(u32, f6
                 dist[w as usize] = nd;
                 heap.push(Item(nd, w as usize));
             }
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use opsurf_mesh_io::generate::perturbed_icosphere;
+
+    /// Farthest-point sampling by its definition: the squared distance of every vertex to
+    /// every sample so far, the largest (smallest index on ties) next.
+    fn naive_euclidean(mesh: &TriMesh, s: usize, start: u32) -> Vec<u32> {
+        let p = mesh.positions();
+        let sq = |a: [f64; 3], b: [f64; 3]| (0..3).map(|c| (a[c] - b[c]) * (a[c] - b[c])).sum::<f64>();
+        let mut samples = vec![start];
+        while samples.len() < s {
+            let d = |v: usize| samples.iter().map(|&t| sq(p[v], p[t as usize])).fold(f64::INFINITY, f64::min);
+            let best = (0..p.len()).fold(0, |b, v| if d(v) > d(b) { v } else { b });
+            samples.push(best as u32);
+        }
+        samples
+    }
+
+    #[test]
+    fn euclidean_sampling_follows_its_definition() {
+        // 642 vertices: not a multiple of the lane count, so the tail is exercised.
+        let mesh = perturbed_icosphere(3, 0.3, 5);
+        assert_ne!(mesh.n_vertices() % LANES, 0);
+        for start in [0, 17, 641] {
+            let fast = farthest_point_sampling(&mesh, 60, FpsMetric::Euclidean, start).unwrap();
+            assert_eq!(fast, naive_euclidean(&mesh, 60, start), "start {start}");
+        }
+    }
+
+    #[test]
+    fn every_vertex_once_when_all_are_asked() {
+        let mesh = perturbed_icosphere(1, 0.2, 3);
+        for metric in [FpsMetric::Euclidean, FpsMetric::EdgeGraph] {
+            let mut all = farthest_point_sampling(&mesh, mesh.n_vertices() + 5, metric, 3).unwrap();
+            assert_eq!(all.len(), mesh.n_vertices());
+            all.sort_unstable();
+            assert_eq!(all, (0..mesh.n_vertices() as u32).collect::<Vec<_>>());
         }
     }
 }

@@ -587,13 +587,16 @@ fn map_improvement(
 /// 0.0754 → 0.0744; ZoomOut 0.0972, 0.0658, 0.0742).
 const LONG_SMOOTHING: usize = 300;
 
-/// §6.7b on a remeshed pair: NN, ICP, ZoomOut and the flow for the same C*.
+/// §6.7b on a remeshed pair: NN, ICP, ZoomOut and the flow for the same C*. With
+/// `experiments` (`cargo xtask flow-experiments`) every row and the figure; without (verify),
+/// only the rows [`remeshed_checks`] reads: NN, ICP, ZoomOut, the smoother start and the
+/// guarded flow from it.
 fn remeshed_comparison(
     shared: &Path,
     from: &str,
     to: &str,
     sizes: &Sizes,
-    figures: bool,
+    experiments: bool,
 ) -> Result<Vec<Row>> {
     let dir = shared.join("data/tosca/remeshed_5k");
     let (source_tri, target_tri) =
@@ -665,40 +668,46 @@ fn remeshed_comparison(
     let mut row = surface_row("ZoomOut precise", &projected)?;
     row.seconds = t.elapsed().as_secs_f64();
     rows.push(row);
-    let t = Instant::now();
-    let init = smooth_map(&projected, source.tri.faces(), &target.mesh, &SmoothConfig::default())?;
-    let mut row = surface_row("ZoomOut precise + smoothing (flow init)", &init)?;
-    row.seconds = t.elapsed().as_secs_f64();
-    rows.push(row);
     let both = target.fields(sizes.n_eigen, sizes.k_N, FieldKinds::Both)?;
-    let k_M = sizes.k_M.min(sizes.k_fit);
-    let k_N = sizes.k_N.min(k_M);
-    let C_fit = C_star.truncated(k_M, k_N)?;
-    let fields_fit = target.fields(sizes.n_eigen.min(k_N - 1), k_N, FieldKinds::Both)?;
-    let (out_fit, info, secs) =
-        run_flow(&experiment, &source, &target, &fields_fit, &C_fit, &init, sizes.iterations)?;
-    rows.push(surface_row(&format!("flow towards C* ({k_M}×{k_N})"), &out_fit)?.flow(&info, secs));
     let C_zo_t = C_zo.truncated(sizes.k_M, sizes.k_N)?;
-    let (out_zo, info, secs) =
-        run_flow(&experiment, &source, &target, &both, &C_zo_t, &init, sizes.iterations)?;
-    rows.push(
-        surface_row(&format!("flow towards C_zoomout ({}×{})", sizes.k_M, sizes.k_N), &out_zo)?
+    // The default start (10 smoothing steps) and the flows from it: experiments only.
+    if experiments {
+        let t = Instant::now();
+        let init = smooth_map(&projected, source.tri.faces(), &target.mesh, &SmoothConfig::default())?;
+        let mut row = surface_row("ZoomOut precise + smoothing (flow init)", &init)?;
+        row.seconds = t.elapsed().as_secs_f64();
+        rows.push(row);
+        let k_M = sizes.k_M.min(sizes.k_fit);
+        let k_N = sizes.k_N.min(k_M);
+        let C_fit = C_star.truncated(k_M, k_N)?;
+        let fields_fit = target.fields(sizes.n_eigen.min(k_N - 1), k_N, FieldKinds::Both)?;
+        let (out_fit, info, secs) =
+            run_flow(&experiment, &source, &target, &fields_fit, &C_fit, &init, sizes.iterations)?;
+        rows.push(surface_row(&format!("flow towards C* ({k_M}×{k_N})"), &out_fit)?.flow(&info, secs));
+        let (out_zo, info, secs) =
+            run_flow(&experiment, &source, &target, &both, &C_zo_t, &init, sizes.iterations)?;
+        rows.push(
+            surface_row(&format!("flow towards C_zoomout ({}×{})", sizes.k_M, sizes.k_N), &out_zo)?
+                .flow(&info, secs),
+        );
+        let (out_zo_g, info, secs) = run_flow_guarded(
+            &experiment,
+            &source,
+            &target,
+            &both,
+            &C_zo_t,
+            &init,
+            sizes.iterations,
+            FlipGuard::Count,
+        )?;
+        rows.push(
+            surface_row(
+                &format!("flow towards C_zoomout ({}×{}), flip guard", sizes.k_M, sizes.k_N),
+                &out_zo_g,
+            )?
             .flow(&info, secs),
-    );
-    let (out_zo_g, info, secs) = run_flow_guarded(
-        &experiment,
-        &source,
-        &target,
-        &both,
-        &C_zo_t,
-        &init,
-        sizes.iterations,
-        FlipGuard::Count,
-    )?;
-    rows.push(
-        surface_row(&format!("flow towards C_zoomout ({}×{}), flip guard", sizes.k_M, sizes.k_N), &out_zo_g)?
-            .flow(&info, secs),
-    );
+        );
+    }
     // A much smoother start ([`LONG_SMOOTHING`] steps instead of 10).
     let t = Instant::now();
     let long = SmoothConfig { iterations: LONG_SMOOTHING, ..SmoothConfig::default() };
@@ -723,13 +732,16 @@ fn remeshed_comparison(
         )?
         .flow(&info, secs),
     );
-    let (out_long_free, info, secs) =
-        run_flow(&experiment, &source, &target, &both, &C_zo_t, &init_long, sizes.iterations)?;
-    rows.push(
-        surface_row(&format!("flow towards C_zoomout from the {LONG_SMOOTHING}-step start"), &out_long_free)?
+    if experiments {
+        let (out_long_free, info, secs) =
+            run_flow(&experiment, &source, &target, &both, &C_zo_t, &init_long, sizes.iterations)?;
+        rows.push(
+            surface_row(
+                &format!("flow towards C_zoomout from the {LONG_SMOOTHING}-step start"),
+                &out_long_free,
+            )?
             .flow(&info, secs),
-    );
-    if figures {
+        );
         let up = Axis::Z;
         let nn = SurfaceMap::from_vertices(r.T_21_fit.T_21(), &target.mesh)?;
         let zo_map = SurfaceMap::from_vertices(T_zo.T_21(), &target.mesh)?;
@@ -1004,7 +1016,8 @@ fn remeshed_checks(rows: &[Row], checks: &mut Vec<Check>) {
     checks.push(Check::measured(
         format!("{name}: geodesic error of the guarded flow / its start's"),
         guarded.error / start.error,
-        1.0,
+        // Below 1 by a margin a flow that does not move (ratio exactly 1) cannot pass.
+        0.999,
         format!(
             "{:.4} → {:.4}; ZoomOut {:.4}, ICP {:.4}",
             start.error, guarded.error, zoomout.error, vertex[1].error

@@ -75,3 +75,30 @@ pub fn surface_area(mesh: &TriMesh) -> f64 {
 pub fn checksum(M: &SparseColMat<usize, f64>) -> f64 {
     M.val().iter().sum()
 }
+
+/// The entry point of a timing example: runs `run` and turns its error into `NAME: message`
+/// on stderr and a failure status.
+pub fn example_main(name: &str, run: impl FnOnce() -> Result<(), String>) -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            #[allow(clippy::print_stderr)]
+            {
+                eprintln!("{name}: {e}");
+            }
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// The value after option `name` in a timing example's arguments, parsed.
+///
+/// # Errors
+/// A message naming the option when the value is missing or does not parse.
+pub fn option_value<T: std::str::FromStr>(
+    args: &mut impl Iterator<Item = String>,
+    name: &str,
+) -> Result<T, String> {
+    let v = args.next().ok_or_else(|| format!("{name} needs a value"))?;
+    v.parse().map_err(|_| format!("{name}: cannot parse {v:?}"))
+}

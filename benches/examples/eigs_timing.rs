@@ -13,25 +13,14 @@
 #![allow(clippy::print_stdout, clippy::print_stderr)]
 
 use faer::Par;
-use opsurf_benches::{TORI, TORUS_RADII};
+use opsurf_benches::{TORI, TORUS_RADII, option_value};
 use opsurf_fem_operators::{MassKind, mass, stiffness};
 use opsurf_spectral::{EigsInfo, EigsOptions, Mass, Shift, eigs};
 use std::process::ExitCode;
 use std::time::Instant;
 
 fn main() -> ExitCode {
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("eigs_timing: {e}");
-            ExitCode::FAILURE
-        }
-    }
-}
-
-fn value<T: std::str::FromStr>(args: &mut impl Iterator<Item = String>, name: &str) -> Result<T, String> {
-    let v = args.next().ok_or_else(|| format!("{name} needs a value"))?;
-    v.parse().map_err(|_| format!("{name}: cannot parse {v:?}"))
+    opsurf_benches::example_main("eigs_timing", run)
 }
 
 fn run() -> Result<(), String> {
@@ -41,13 +30,13 @@ fn run() -> Result<(), String> {
     let mut galerkin = false;
     while let Some(a) = args.next() {
         match a.as_str() {
-            "-k" => k = value(&mut args, "-k")?,
-            "--threads" => threads = value(&mut args, "--threads")?,
-            "--block" => options.block_size = Some(value(&mut args, "--block")?),
-            "--basis" => options.basis_size = Some(value(&mut args, "--basis")?),
-            "--tol" => options.tol = value(&mut args, "--tol")?,
-            "--target" => options.residual_target = value(&mut args, "--target")?,
-            "--sigma" => options.shift = Shift::Absolute(value(&mut args, "--sigma")?),
+            "-k" => k = option_value(&mut args, "-k")?,
+            "--threads" => threads = option_value(&mut args, "--threads")?,
+            "--block" => options.block_size = Some(option_value(&mut args, "--block")?),
+            "--basis" => options.basis_size = Some(option_value(&mut args, "--basis")?),
+            "--tol" => options.tol = option_value(&mut args, "--tol")?,
+            "--target" => options.residual_target = option_value(&mut args, "--target")?,
+            "--sigma" => options.shift = Shift::Absolute(option_value(&mut args, "--sigma")?),
             "--galerkin" => galerkin = true,
             _ if source.is_none() => source = Some(a),
             _ => return Err(format!("unexpected argument {a:?}")),

@@ -14,24 +14,14 @@
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
+use opsurf_benches::option_value;
 use opsurf_fmap::nn::{nearest_neighbors, nearest_neighbors_two_way};
 use opsurf_fmap::{NoProgress, PipelineConfig, match_shapes};
 use std::process::ExitCode;
 use std::time::Instant;
 
 fn main() -> ExitCode {
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("nn_timing: {e}");
-            ExitCode::FAILURE
-        }
-    }
-}
-
-fn value<T: std::str::FromStr>(args: &mut impl Iterator<Item = String>, name: &str) -> Result<T, String> {
-    let v = args.next().ok_or_else(|| format!("{name} needs a value"))?;
-    v.parse().map_err(|_| format!("{name}: cannot parse {v:?}"))
+    opsurf_benches::example_main("nn_timing", run)
 }
 
 fn median(mut t: Vec<f64>) -> f64 {
@@ -45,9 +35,9 @@ fn run() -> Result<(), String> {
     let mut paths = Vec::new();
     while let Some(a) = args.next() {
         match a.as_str() {
-            "-k" => k = value(&mut args, "-k")?,
-            "--threads" => threads = value(&mut args, "--threads")?,
-            "--runs" => runs = value::<usize>(&mut args, "--runs")?.max(1),
+            "-k" => k = option_value(&mut args, "-k")?,
+            "--threads" => threads = option_value(&mut args, "--threads")?,
+            "--runs" => runs = option_value::<usize>(&mut args, "--runs")?.max(1),
             _ => paths.push(a),
         }
     }

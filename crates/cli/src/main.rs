@@ -53,7 +53,8 @@ use std::process::ExitCode;
 /// megabytes many times (embeddings, product tiles, Krylov bases); glibc returns them to the
 /// system and the next call faults them in again. Measured on `opsurf match` of the 5k TOSCA
 /// cat0 → cat1 on two threads: pipeline 0.53 s → 0.46 s (medians of 5 runs, three rounds
-/// interleaved with the system allocator).
+/// interleaved with the system allocator). The price is memory kept for reuse: peak resident
+/// size 84 → 135 MB on that pair, 860 → 930 MB on the 52k michael11 → michael12.
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 

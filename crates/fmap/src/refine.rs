@@ -269,6 +269,7 @@ pub fn zoomout_sampled(
 ) -> Result<(FunctionalMap, PointMap, ZoomOutInfo)> {
     let schedule = Schedule::new(C_12, config, None)?;
     let (S1, S2) = sampled_bases(basis1, basis2, samples1, samples2, schedule.k1_max, schedule.k2_max)?;
+    let lstsq = SampledLstsq::new(S2.as_ref());
     let n1 = basis1.n_vertices();
     let mut C = C_12.C_12().to_owned();
     let mut previous: Option<Vec<u32>> = None;
@@ -276,7 +277,7 @@ pub fn zoomout_sampled(
     let (mut k1, mut k2) = (C_12.k1(), C_12.k2());
     while let Some((m1, m2)) = schedule.next(k1, k2) {
         let nn = sampled_neighbors(C.as_ref(), S1.as_ref(), S2.as_ref(), config.method)?;
-        C = sampled_lstsq(S1.as_ref(), S2.as_ref(), &nn.index, m1, m2)?;
+        C = lstsq.solve(S1.as_ref(), &nn.index, m1, m2)?;
         let changed_vertices = match &previous {
             Some(p) => p.iter().zip(&nn.index).filter(|(a, b)| a != b).count(),
             None => nn.index.len(),
@@ -323,9 +324,10 @@ pub fn icp_sampled(
     }
     let (k2, k1) = (C_12.k2(), C_12.k1());
     let (S1, S2) = sampled_bases(basis1, basis2, samples1, samples2, k1, k2)?;
+    let lstsq = SampledLstsq::new(S2.as_ref());
     icp_iterate(C_12, basis1, basis2, config, |C| {
         let nn = sampled_neighbors(C, S1.as_ref(), S2.as_ref(), config.method)?;
-        Ok((mean(&nn.sq_dist), sampled_lstsq(S1.as_ref(), S2.as_ref(), &nn.index, k1, k2)?))
+        Ok((mean(&nn.sq_dist), lstsq.solve(S1.as_ref(), &nn.index, k1, k2)?))
     })
 }
 
@@ -373,29 +375,45 @@ fn sampled_neighbors(
     }
 }
 
-/// `argmin_C ‖S2[:, :m2] C − S1[T, :m1]‖_F` by QR (m2 × m1).
-fn sampled_lstsq(
-    S1: faer::MatRef<'_, f64>,
-    S2: faer::MatRef<'_, f64>,
-    T: &[u32],
-    m1: usize,
-    m2: usize,
-) -> Result<Mat<f64>> {
-    use faer::linalg::solvers::SolveLstsqCore;
-    let B2 = S2.subcols(0, m2).to_owned();
-    let mut rhs = Mat::from_fn(T.len(), m1, |r, j| S1[(T[r] as usize, j)]);
-    let qr = B2.qr();
-    let R = qr.R();
-    let r_max = (0..m2).map(|i| R[(i, i)].abs()).fold(0.0_f64, f64::max);
-    let tol = r_max * f64::EPSILON * T.len() as f64;
-    if let Some(row) = (0..m2).find(|&i| R[(i, i)].is_nan() || R[(i, i)].abs() <= tol) {
-        return Err(Error::NotPositiveDefinite {
-            what: "sampled basis Phi2[samples, :] (rank deficient)",
-            row,
-        });
+/// The sampled least squares `argmin_C ‖S2[:, :m2] C − S1[T, :m1]‖_F` (m2 × m1) of the fast
+/// ICP and ZoomOut iterations, for any leading block `m2` of the sampled basis `S2`.
+///
+/// One thin QR `S2 = Q R` serves every iteration: Householder QR treats the columns in order,
+/// so `Q[:, :m2] R[:m2, :m2]` is the QR of the leading `m2` columns, and the solution is
+/// `R[:m2, :m2]⁻¹ Q[:, :m2]ᵀ S1[T, :m1]` (a GEMM and a triangular solve per iteration instead
+/// of a factorisation).
+struct SampledLstsq {
+    Q: Mat<f64>,
+    R: Mat<f64>,
+}
+
+impl SampledLstsq {
+    fn new(S2: faer::MatRef<'_, f64>) -> Self {
+        let qr = S2.qr();
+        Self { Q: qr.compute_thin_Q(), R: qr.thin_R().to_owned() }
     }
-    qr.solve_lstsq_in_place_with_conj(faer::Conj::No, rhs.as_mut());
-    Ok(rhs.as_ref().subrows(0, m2).to_owned())
+
+    /// # Errors
+    /// [`Error::NotPositiveDefinite`] when `S2[:, :m2]` is numerically rank deficient.
+    fn solve(&self, S1: faer::MatRef<'_, f64>, T: &[u32], m1: usize, m2: usize) -> Result<Mat<f64>> {
+        use faer::linalg::matmul::matmul;
+        use faer::linalg::triangular_solve::solve_upper_triangular_in_place;
+        let R = self.R.as_ref().submatrix(0, 0, m2, m2);
+        let r_max = (0..m2).map(|i| R[(i, i)].abs()).fold(0.0_f64, f64::max);
+        let tol = r_max * f64::EPSILON * T.len() as f64;
+        if let Some(row) = (0..m2).find(|&i| R[(i, i)].is_nan() || R[(i, i)].abs() <= tol) {
+            return Err(Error::NotPositiveDefinite {
+                what: "sampled basis Phi2[samples, :] (rank deficient)",
+                row,
+            });
+        }
+        let rhs = Mat::from_fn(T.len(), m1, |r, j| S1[(T[r] as usize, j)]);
+        let mut X = Mat::<f64>::zeros(m2, m1);
+        let Q = self.Q.as_ref().subcols(0, m2);
+        matmul(X.as_mut(), faer::Accum::Replace, Q.transpose(), rhs.as_ref(), 1.0, faer::Par::Seq);
+        solve_upper_triangular_in_place(R, X.as_mut(), faer::Par::Seq);
+        Ok(X)
+    }
 }
 
 /// The ZoomOut size schedule: (k1, k2) grow by (step, step2) up to (k1_max, k2_max).
@@ -475,4 +493,45 @@ fn max_abs_diff(a: &Mat<f64>, b: &Mat<f64>) -> f64 {
 
 fn mean(v: &[f64]) -> f64 {
     if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use faer::linalg::solvers::SolveLstsqCore;
+
+    /// Every leading block solved from the one factorisation equals its own least-squares
+    /// solution (a QR of just those columns), and a rank-deficient block is refused.
+    #[test]
+    fn one_factorisation_solves_every_leading_block() {
+        let mut state = 7_u64;
+        let mut rand = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let (s, k2, n1, k1) = (60, 12, 40, 9);
+        let S2 = Mat::from_fn(s, k2, |_, _| rand());
+        let S1 = Mat::from_fn(n1, k1, |_, _| rand());
+        let T: Vec<u32> = (0..s).map(|r| ((r * 7) % n1) as u32).collect();
+        let lstsq = SampledLstsq::new(S2.as_ref());
+        for (m1, m2) in [(3, 4), (9, 12), (5, 7), (9, 1)] {
+            let X = lstsq.solve(S1.as_ref(), &T, m1, m2).unwrap();
+            let B = S2.as_ref().subcols(0, m2).to_owned();
+            let mut rhs = Mat::from_fn(s, m1, |r, j| S1[(T[r] as usize, j)]);
+            B.qr().solve_lstsq_in_place_with_conj(faer::Conj::No, rhs.as_mut());
+            let diff = (0..m2)
+                .flat_map(|i| (0..m1).map(move |j| (i, j)))
+                .map(|(i, j)| (X[(i, j)] - rhs[(i, j)]).abs())
+                .fold(0.0_f64, f64::max);
+            assert!(diff < 1e-12, "m1 {m1} m2 {m2}: {diff:e}");
+        }
+        let mut deficient = S2.clone();
+        for r in 0..s {
+            deficient[(r, 5)] = 2.0 * deficient[(r, 1)];
+        }
+        let lstsq = SampledLstsq::new(deficient.as_ref());
+        assert!(lstsq.solve(S1.as_ref(), &T, 3, 5).is_ok());
+        assert!(matches!(lstsq.solve(S1.as_ref(), &T, 3, 6), Err(Error::NotPositiveDefinite { row: 5, .. })));
+    }
 }

@@ -348,20 +348,29 @@ const CHUNKS_PER_THREAD: usize = 4;
 /// measured 1.5× faster than one product over all rows for b = 8).
 const TN_ROWS: usize = 256;
 
-/// The contiguous row ranges `(first_row, rows)` of `n` rows for `threads` threads.
-fn row_ranges(n: usize, threads: usize) -> Vec<(usize, usize)> {
-    let parts = if threads <= 1 || n < 1024 * threads { 1 } else { CHUNKS_PER_THREAD * threads };
+/// Multiply-adds below which a skinny product runs on one thread: the spawns and the partial
+/// sums cost more than they save, and the basis is read from the shared cache either way.
+/// Measured on a 5k mesh at k = 100 (b = 4, full passes of at most 5000 · 250 · 4 = 5e6):
+/// the orthogonalisation took 0.065–0.076 s on 2 threads against 0.051–0.057 s on 1. The
+/// passes of a 50k solve (1e7–1e8) stay parallel.
+const PAR_MIN_WORK: usize = 1 << 23;
+
+/// The contiguous row ranges `(first_row, rows)` of `n` rows for `threads` threads, for a
+/// product of `work_per_row` multiply-adds per row (one range when that is too little work).
+fn row_ranges(n: usize, threads: usize, work_per_row: usize) -> Vec<(usize, usize)> {
+    let small = n < 1024 * threads || n.saturating_mul(work_per_row) < PAR_MIN_WORK;
+    let parts = if threads <= 1 || small { 1 } else { CHUNKS_PER_THREAD * threads };
     let chunk = n.div_ceil(parts).max(1);
     (0..n).step_by(chunk).map(|r0| (r0, chunk.min(n - r0))).collect()
 }
 
 /// Runs `f(first_row, rows)` on the row chunks of [`row_ranges`], concurrently when
 /// `threads > 1` (each chunk's work is sequential, so the result does not depend on timing).
-fn for_row_chunks<F>(M: MatMut<'_, f64>, threads: usize, f: F)
+fn for_row_chunks<F>(M: MatMut<'_, f64>, threads: usize, work_per_row: usize, f: F)
 where
     F: Fn(usize, MatMut<'_, f64>) + Sync,
 {
-    let ranges = row_ranges(M.nrows(), threads);
+    let ranges = row_ranges(M.nrows(), threads, work_per_row);
     if ranges.len() <= 1 {
         f(0, M);
         return;
@@ -542,7 +551,7 @@ fn sub_v3(simd: pulp::x86::V3, mut W: MatMut<'_, f64>, V: MatRef<'_, f64>, H: Ma
 /// `out = Vᵀ X` (V n × c, X n × b): partial products over the row chunks of [`row_ranges`],
 /// summed in chunk order (deterministic for a given thread count).
 pub(crate) fn gemm_tn(mut out: MatMut<'_, f64>, V: MatRef<'_, f64>, X: MatRef<'_, f64>, threads: usize) {
-    let ranges = row_ranges(V.nrows(), threads);
+    let ranges = row_ranges(V.nrows(), threads, V.ncols() * X.ncols());
     if ranges.len() <= 1 {
         gemm_tn_seq(out, V, X);
         return;
@@ -567,7 +576,8 @@ pub(crate) fn gemm_tn(mut out: MatMut<'_, f64>, V: MatRef<'_, f64>, X: MatRef<'_
 /// `W −= V H`, by row chunks.
 pub(crate) fn gemm_sub(W: MatMut<'_, f64>, V: MatRef<'_, f64>, H: MatRef<'_, f64>, threads: usize) {
     let c = V.ncols();
-    for_row_chunks(W, threads, |r0, w| {
+    let work = c * H.ncols();
+    for_row_chunks(W, threads, work, |r0, w| {
         let rows = w.nrows();
         sub_seq(w, V.submatrix(r0, 0, rows, c), H);
     });
@@ -576,7 +586,7 @@ pub(crate) fn gemm_sub(W: MatMut<'_, f64>, V: MatRef<'_, f64>, H: MatRef<'_, f64
 /// `V[:, 0..p] ← V[:, 0..m] · S` in place (S is m × p, p ≤ m), by row blocks.
 pub(crate) fn compress(V: MatMut<'_, f64>, m: usize, S: MatRef<'_, f64>, threads: usize) {
     let p = S.ncols();
-    for_row_chunks(V, threads, |_, mut Vc| {
+    for_row_chunks(V, threads, m * p, |_, mut Vc| {
         let n = Vc.nrows();
         let chunk = 2048.min(n).max(1);
         let mut tmp = Mat::<f64>::zeros(chunk, p);
@@ -791,8 +801,12 @@ mod tests {
 
     #[test]
     fn skinny_kernels_match_faer_gemm_on_every_remainder() {
-        // Row counts around the chunk size and the vector widths, odd column counts.
-        for &(n, c, b) in &[(1, 1, 1), (7, 3, 5), (257, 9, 8), (1030, 13, 3), (5000, 21, 16)] {
+        // Row counts around the chunk size and the vector widths, odd column counts; the last
+        // is large enough for the parallel split (the others run on one thread).
+        assert!(row_ranges(20_011, 2, 33 * 13).len() > 1);
+        for &(n, c, b) in
+            &[(1, 1, 1), (7, 3, 5), (257, 9, 8), (1030, 13, 3), (5000, 21, 16), (20_011, 33, 13)]
+        {
             let V = filled(n, c, 1);
             let X = filled(n, b, 2);
             let H = filled(c, b, 3);
